@@ -58,6 +58,35 @@ void updateEmittedPower(SolverState& s) {
     s.emittedPower = power;
 }
 
+namespace {
+
+// B = E + rho * H at the leaves below e (H as last gathered), area-weighted
+// up the tree, as push-pull leaves them.
+Rgb pullRadiosity(std::vector<Element>& elements, int e) {
+    Element& el = elements[e];
+    if (el.leaf()) {
+        el.radiosity = el.emission + el.reflectance * el.irradiance;
+        return el.radiosity;
+    }
+    Rgb b = Rgb::Zero(), emission = Rgb::Zero();
+    for (int c = el.firstChild; c < el.firstChild + 4; ++c) {
+        const double w = elements[c].area / el.area;
+        b += w * pullRadiosity(elements, c);
+        emission += w * elements[c].emission;
+    }
+    elements[e].radiosity = b;
+    elements[e].emission = emission;
+    return b;
+}
+
+}  // namespace
+
+void pullFaceRadiosity(SolverState& s, int face) {
+    for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face]; ++r) {
+        pullRadiosity(s.elements, r);
+    }
+}
+
 void setFaceEmission(SolverState& s, int face, const std::vector<LightRecord>& lights) {
     std::vector<int> leaves;
     for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face]; ++r) {
@@ -80,6 +109,7 @@ void setFaceEmission(SolverState& s, int face, const std::vector<LightRecord>& l
 int refineForLight(SolverState& s, const LightRecord& light) {
     // Intersection(R, Q), seed paper Fig. 5, creating the nodes HR had not.
     const int before = static_cast<int>(s.elements.size());
+    s.refineSource.assign(s.elements.size(), 0);
     std::vector<int> stack;
     for (int r = s.faceFirstRoot[light.face];
          r < s.faceFirstRoot[light.face] + s.faceNumRoots[light.face]; ++r) {
@@ -90,9 +120,12 @@ int refineForLight(SolverState& s, const LightRecord& light) {
         stack.pop_back();
         const Overlap o = light.region->classify(s.elements[q].corners, s.elements[q].numCorners);
         if (o != Overlap::kPartial) continue;  // Disjoint: leave; Contained: Q takes E
+        s.refineSource.resize(s.elements.size(), 0);
+        s.refineSource[q] = 1;
         if (s.elements[q].leaf()) {
             if (s.elements[q].area < 4 * s.minArea) continue;  // finest: fractional
             subdivide(s.elements, q);
+            s.refineSource.resize(s.elements.size(), 1);
         }
         const int c0 = s.elements[q].firstChild;
         for (int c = c0; c < c0 + 4; ++c) stack.push_back(c);
@@ -105,23 +138,23 @@ int refineForLight(SolverState& s, const LightRecord& light) {
 
 void incrementalSolve(SolverState& s, tbb::task_arena& arena, int face, bool refineSources,
                       bool refineReceivers, const std::vector<LightRecord>& lights) {
-    double change = gatherChange(s, arena);
-    if (refineSources) {
-        // The new light's links refine by the normal oracle now that its
-        // nodes are bright (§3.1); other quadtrees stay unless allowed.
-        s.onlySourceFace = face;
+    if (refineSources && !s.refineSource.empty()) {
+        // The new nodes' links refine by the normal oracle now that they are
+        // bright (§3.1); other quadtrees stay unless allowed. The oracle
+        // needs the sources' radiosity only: the face's is refreshed after
+        // each pass (new children, new emission) without a full sweep.
         s.receiverSplits = refineReceivers;
+        pullFaceRadiosity(s, face);
         for (int pass = 0; pass < s.settings.maxIterations; ++pass) {
-            const int before = static_cast<int>(s.elements.size());
             if (!refinePass(s, arena)) break;
-            markContacts(s, before, static_cast<int>(s.elements.size()));
             setFaceEmission(s, face, lights);  // new source nodes: the invariant
-            change = gatherChange(s, arena);
+            pullFaceRadiosity(s, face);
         }
-        s.onlySourceFace = -1;
         s.receiverSplits = true;
     }
+    s.refineSource.clear();
     constexpr int kMaxSweeps = 5000;
+    double change = gatherChange(s, arena);
     for (int k = 0; k < kMaxSweeps && change >= s.settings.tolerance; ++k) {
         change = gatherChange(s, arena);
     }

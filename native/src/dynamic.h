@@ -18,18 +18,27 @@ namespace hirad {
 // the same computation. Updates s.emittedPower.
 void setFaceEmission(SolverState& s, int face, const std::vector<LightRecord>& lights);
 
+// Refreshes the radiosity of face `face`'s elements from their emission and
+// last gathered irradiance (B = E + rho * H at leaves, area-weighted above),
+// without a gather: what the oracle needs after the emission changed.
+void pullFaceRadiosity(SolverState& s, int face);
+
 // Recomputes s.emittedPower from the leaves.
 void updateEmittedPower(SolverState& s);
 
 // Adaptive refine (§3.1, Fig. 5): Intersection(R, Q) over the face's
 // quadtrees; partially covered leaves are split down to the minimum element
-// area. Returns the number of elements created.
+// area. Flags in s.refineSource the nodes the light partly covers and the
+// nodes created: the sources whose links the oracle may refine next (a node
+// the light fully covers, or misses, keeps its links: its form factors are
+// exact whatever its emission). Returns the number of elements created.
 int refineForLight(SolverState& s, const LightRecord& light);
 
 // Incremental solve after emission changed on `face`: Jacobi sweeps from the
 // current radiosities (the delta propagates through the existing links).
-// With refineSources, links from the light's face refine first by the BF
-// oracle (AR: only the source side, unless refineReceivers).
+// With refineSources, links from the sources flagged by refineForLight
+// refine first by the BF oracle (AR: only the source side, unless
+// refineReceivers). Clears s.refineSource.
 void incrementalSolve(SolverState& s, tbb::task_arena& arena, int face, bool refineSources,
                       bool refineReceivers, const std::vector<LightRecord>& lights);
 

@@ -203,6 +203,10 @@ int Reconstruction::locateLeaf(int face, const Vec3& x) const {
 }
 
 Rgb Reconstruction::radiosityAt(int face, const Vec3& x) const {
+    return st_.elements[locateLeaf(face, x)].emission + reflectedAt(face, x);
+}
+
+Rgb Reconstruction::reflectedAt(int face, const Vec3& x) const {
     const int li = locateLeaf(face, x);
     const Element& leaf = st_.elements[li];
     const Boundary& b = boundaries_[boundaryOf_[li]];
@@ -232,7 +236,7 @@ Rgb Reconstruction::radiosityAt(int face, const Vec3& x) const {
         best = sum > 0 ? Rgb((lc * b.centre + lp * b.value[k] + lq * b.value[(k + 1) % m]) / sum)
                        : b.centre;
     }
-    return leaf.emission + leaf.reflectance * best;
+    return leaf.reflectance * best;
 }
 
 }  // namespace hirad

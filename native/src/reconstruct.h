@@ -28,6 +28,10 @@ class Reconstruction {
     // The face must have root patches. Thread safe.
     Rgb radiosityAt(int face, const Vec3& x) const;
 
+    // The reflected part alone, rho(face) * H(x): what radiosityAt adds to
+    // the leaf's emission (for callers that evaluate the emission exactly).
+    Rgb reflectedAt(int face, const Vec3& x) const;
+
     // Recomputes every boundary value from the leaves' current irradiance
     // (the mesh must be unchanged since construction).
     void refreshValues(tbb::task_arena& arena);

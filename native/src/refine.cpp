@@ -299,7 +299,7 @@ void decideReceiver(const SolverState& st, int ri, std::vector<std::uint8_t>& ac
     std::vector<LinkError> errs(ls.size());
     double shadowSum = 0;
     for (size_t k = 0; k < ls.size(); ++k) {
-        if (st.onlySourceFace >= 0 && st.elements[ls[k].source].face != st.onlySourceFace) {
+        if (!st.refineSource.empty() && !st.refineSource[ls[k].source]) {
             errs[k] = LinkError{0.0, kKeep, 0.0};
             continue;
         }
@@ -408,6 +408,8 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
     for (int e = 0; e < n; ++e) {
         if (split[e].load(std::memory_order_relaxed) && st.elements[e].leaf()) {
             subdivide(st.elements, e);
+            if (!st.refineSource.empty())
+                st.refineSource.resize(st.elements.size(), st.refineSource[e]);
         }
     }
     markContacts(st, n, static_cast<int>(st.elements.size()));

@@ -50,6 +50,10 @@ struct Poly2 {
 struct Box2 {
     Vec2 lo, hi;
     double area() const { return (hi - lo).prod(); }
+    bool contains(const Vec2& x, double tol) const {
+        return x.x() >= lo.x() - tol && x.x() <= hi.x() + tol && x.y() >= lo.y() - tol &&
+               x.y() <= hi.y() + tol;
+    }
     bool disjoint(const Box2& o) const {
         return hi.x() < o.lo.x() || o.hi.x() < lo.x() || hi.y() < o.lo.y() || o.hi.y() < lo.y();
     }
@@ -137,6 +141,20 @@ void clipConvex(const Poly2& subject, const Vec2* clip, int m, Poly2& out) {
 
 // Orthonormal frame of a plane: 2D coordinates (u, v) with u x v = n, so
 // counter-clockwise in 2D is counter-clockwise around n.
+// How far x lies outside a convex counter-clockwise polygon: the largest
+// signed distance to an edge line (<= 0 inside).
+double distanceOutside(const std::vector<Vec2>& poly, const Vec2& x) {
+    double worst = -std::numeric_limits<double>::infinity();
+    const size_t n = poly.size();
+    for (size_t k = 0; k < n; ++k) {
+        const Vec2 e = poly[(k + 1) % n] - poly[k];
+        const double len = e.norm();
+        if (!(len > 0)) continue;
+        worst = std::max(worst, -(e.x() * (x - poly[k]).y() - e.y() * (x - poly[k]).x()) / len);
+    }
+    return worst;
+}
+
 struct Frame {
     Vec3 origin, u, v, n;
     Vec2 to2(const Vec3& p) const {
@@ -355,6 +373,8 @@ class PolygonRegion final : public Region {
             triangles_.push_back(tri);
         }
         box_ = boxOf(poly_.points.data(), static_cast<int>(poly_.points.size()));
+        extent_ = extentOf(poly_.points);
+        tol_ = kRelTol * extent_;
     }
 
     // Exact area(R ∩ Q) / area(Q): Q clipped against each of R's triangles
@@ -375,6 +395,23 @@ class PolygonRegion final : public Region {
         return std::clamp(inside / areaQ, 0.0, 1.0);
     }
 
+    double coverageAt(const Vec3& point) const override {
+        const Vec2 x = poly_.frame.to2(point);
+        if (!box_.contains(x, tol_)) return 0;
+        for (const Triangle& t : triangles_) {
+            if (!t.box.contains(x, tol_)) continue;
+            // Counter-clockwise or clockwise: inside when the three edge tests agree.
+            const double a = cross2(t.p[0], t.p[1], x), b = cross2(t.p[1], t.p[2], x),
+                         c = cross2(t.p[2], t.p[0], x);
+            const double edgeTol = tol_ * extent_;
+            if ((a >= -edgeTol && b >= -edgeTol && c >= -edgeTol) ||
+                (a <= edgeTol && b <= edgeTol && c <= edgeTol)) {
+                return 1;
+            }
+        }
+        return 0;
+    }
+
     std::string ToString() const override {
         std::ostringstream s;
         s << "PolygonRegion(points=" << poly_.inputPoints << ", corners=" << poly_.points.size()
@@ -392,6 +429,8 @@ class PolygonRegion final : public Region {
     PlanarPolygon poly_;
     std::vector<Triangle> triangles_;
     Box2 box_;
+    double extent_ = 0;
+    double tol_ = 0;  // lengths below it count as zero
 };
 
 // Mask values are summed as integers in units of 2^-32, so that box sums of
@@ -460,6 +499,27 @@ class MaskRegion final : public Region {
             weighted += worldArea * integral / pixelArea;
         }
         return std::clamp(weighted / areaQ, 0.0, 1.0);
+    }
+
+    // The piece holding the point (the nearest piece for a point off the
+    // face) maps it to pixels; the pixel index is clamped to the border.
+    double coverageAt(const Vec3& point) const override {
+        const Vec2 x = frame_.to2(point);
+        const Piece* best = nullptr;
+        double bestOutside = std::numeric_limits<double>::infinity();
+        for (const Piece& piece : pieces_) {
+            const double outside = distanceOutside(piece.poly, x);
+            if (outside < bestOutside) {
+                bestOutside = outside;
+                best = &piece;
+            }
+            if (outside <= 0) break;
+        }
+        if (best == nullptr) return 0;
+        const Vec2 px = best->pixelFromWorld * x + best->offset;
+        const int j = static_cast<int>(std::clamp(std::floor(px.x()), 0.0, w_ - 1.0));
+        const int i = static_cast<int>(std::clamp(std::floor(px.y()), 0.0, h_ - 1.0));
+        return value(i, j);
     }
 
     std::string ToString() const override {

@@ -281,9 +281,9 @@ std::vector<LightInfo> Solver::lights() const {
 }
 
 // Applies impl_->lights (already changed) to the solution by `method` for a
-// light added, removed or changed on face `face`; `added` is the new light
-// (AR refines its source quadtree first), else null.
-void Solver::applyLightUpdate(int face, const LightRecord* added, UpdateMethod method,
+// light added, removed or changed on face `face`; `light` is the light added
+// or changed (AR refines its source quadtree first), null for a removal.
+void Solver::applyLightUpdate(int face, const LightRecord* light, UpdateMethod method,
                               bool refine) {
     const auto start = Clock::now();
     const std::int64_t elementsBefore =
@@ -299,7 +299,7 @@ void Solver::applyLightUpdate(int face, const LightRecord* added, UpdateMethod m
         const int threads = st.stats.threads > 0 ? st.stats.threads : 1;
         tbb::task_arena arena(threads);
         const size_t elementsAtStart = st.elements.size();
-        if (method == UpdateMethod::kAR && added) refineForLight(st, *added);
+        if (method == UpdateMethod::kAR && light) refineForLight(st, *light);
         setFaceEmission(st, face, impl_->lights);
         incrementalSolve(st, arena, face, method == UpdateMethod::kAR && refine,
                          impl_->refineReceivers, impl_->lights);
@@ -428,7 +428,7 @@ void Solver::setLightEmission(int light, const Rgb& emission, UpdateMethod metho
     const int i = findLight(light);
     checkLightCall(impl_->lights[i].face, emission, method, "set_light_emission");
     impl_->lights[i].emission = emission;
-    applyLightUpdate(impl_->lights[i].face, nullptr, method, true);
+    applyLightUpdate(impl_->lights[i].face, &impl_->lights[i], method, true);
 }
 
 std::vector<Rgb> Solver::radiosityAt(const std::vector<int>& faces,
@@ -448,19 +448,30 @@ std::vector<Rgb> Solver::radiosityAt(const std::vector<int>& faces,
             throw InvalidInput("radiosity_at: point " + std::to_string(i) + " is not finite");
         }
     }
+    // The emission is evaluated exactly at the point (the face's own plus
+    // every light's coverageAt there), not taken from the leaf: an FE or AR
+    // leaf that a light's edge crosses emits its mean, but the light's edge
+    // is known and stays sharp. The reflected part comes from the mesh.
+    std::vector<std::vector<const LightRecord*>> lightsOn(st.scene.numFaces());
+    for (const LightRecord& l : impl_->lights) lightsOn[l.face].push_back(&l);
     std::vector<Rgb> out(faces.size());
     const int threads = st.stats.threads > 0 ? st.stats.threads : 1;
     tbb::task_arena arena(threads);
     arena.execute([&] {
-        tbb::parallel_for(tbb::blocked_range<size_t>(0, faces.size(), 1024),
-                          [&](const tbb::blocked_range<size_t>& range) {
-                              for (size_t i = range.begin(); i < range.end(); ++i) {
-                                  const int f = faces[i];
-                                  out[i] = st.faceNumRoots[f] > 0
-                                               ? impl_->reconstruction->radiosityAt(f, points[i])
-                                               : st.scene.emission(f);
-                              }
-                          });
+        tbb::parallel_for(
+            tbb::blocked_range<size_t>(0, faces.size(), 1024),
+            [&](const tbb::blocked_range<size_t>& range) {
+                for (size_t i = range.begin(); i < range.end(); ++i) {
+                    const int f = faces[i];
+                    Rgb e = st.scene.emission(f);
+                    for (const LightRecord* l : lightsOn[f]) {
+                        e += l->region->coverageAt(points[i]) * l->emission;
+                    }
+                    out[i] = st.faceNumRoots[f] > 0
+                                 ? Rgb(e + impl_->reconstruction->reflectedAt(f, points[i]))
+                                 : e;
+                }
+            });
     });
     return out;
 }

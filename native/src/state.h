@@ -6,6 +6,7 @@
 #include <tbb/task_arena.h>
 
 #include <atomic>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -49,9 +50,10 @@ struct SolverState {
     double rayOffset = 0;     // shadow-ray end offset along normals, scene units
     double emittedPower = 0;  // sum over faces of max-channel E * A
     double emittedArea = 0;   // total area of all root patches
-    // Refinement restrictions for AR updates: only links whose source lies
-    // on this face refine (-1: all), and receivers split only if allowed.
-    int onlySourceFace = -1;
+    // Refinement restrictions for AR updates: when not empty, only links
+    // whose source is flagged here refine (children of a flagged element are
+    // flagged when it splits); receivers split only if allowed.
+    std::vector<std::uint8_t> refineSource;
     bool receiverSplits = true;
 
     std::atomic<std::int64_t> rays{0};

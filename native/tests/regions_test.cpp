@@ -78,6 +78,35 @@ std::vector<Vec2> star() {
 }
 const double kStarArea = 5 * 1.0 * 0.4 * std::sin(kPi / 5);
 
+// Mean of coverageAt over the midpoints of an N x N grid on the node's box
+// that fall inside the (convex, counter-clockwise) node, in the z = 0 plane.
+double meanAt(const Region& r, const Poly& node, int samples) {
+    auto cross = [](const Vec3& a, const Vec3& b, const Vec3& c) {
+        return (b - a).x() * (c - a).y() - (b - a).y() * (c - a).x();
+    };
+    Vec3 lo = node[0], hi = node[0];
+    for (const Vec3& p : node) {
+        lo = lo.cwiseMin(p);
+        hi = hi.cwiseMax(p);
+    }
+    double sum = 0;
+    int count = 0;
+    for (int a = 0; a < samples; ++a) {
+        for (int b = 0; b < samples; ++b) {
+            const Vec3 x(lo.x() + (hi.x() - lo.x()) * (a + 0.5) / samples,
+                         lo.y() + (hi.y() - lo.y()) * (b + 0.5) / samples, 0);
+            bool inside = true;
+            for (size_t k = 0; k < node.size(); ++k) {
+                if (cross(node[k], node[(k + 1) % node.size()], x) < 0) inside = false;
+            }
+            if (!inside) continue;
+            sum += r.coverageAt(x);
+            ++count;
+        }
+    }
+    return sum / count;
+}
+
 // The call throws InvalidInput whose message contains `what`.
 template <class F>
 void expectThrowNaming(F f, const std::string& what) {
@@ -155,6 +184,25 @@ TEST(RegionPolygon, FivePointStar) {
     }
     EXPECT_NEAR(sum1, kStarArea, 1e-15);
     EXPECT_NEAR(sum2, kStarArea, 1e-15);
+}
+
+TEST(RegionPolygon, CoverageAtIsTheIndicator) {
+    const auto r = polygonXY(star());
+    EXPECT_EQ(r->coverageAt(Vec3(0, 0, 0)), 1.0);      // centre
+    EXPECT_EQ(r->coverageAt(Vec3(0, 0.9, 0)), 1.0);    // inside the top tip
+    EXPECT_EQ(r->coverageAt(Vec3(0.5, 0.6, 0)), 0.0);  // between two tips
+    EXPECT_EQ(r->coverageAt(Vec3(0, 1.01, 0)), 0.0);   // just past the top tip
+    EXPECT_EQ(r->coverageAt(Vec3(0, 0.9, 0.3)), 1.0);  // off the plane: projected
+    // A vertex and an edge point count as inside.
+    EXPECT_EQ(r->coverageAt(Vec3(0, 1, 0)), 1.0);
+    const double a = kPi / 2 + kPi / 5;  // the inner vertex left of the top tip
+    EXPECT_EQ(r->coverageAt(Vec3(0.5 * 0.4 * std::cos(a), 0.5 * (1 + 0.4 * std::sin(a)), 0)), 1.0);
+    // The mean of the indicator over a node is the node's coverage: the grid
+    // error is O(perimeter / N), about 1e-3 for N = 400.
+    const Poly root = rect(-1, -1, 1, 1);
+    EXPECT_NEAR(meanAt(*r, root, 400), cov(*r, root), 2e-3);
+    const auto l = polygonXY(kL);
+    EXPECT_NEAR(meanAt(*l, rect(0.5, 0.5, 1.5, 1.5), 400), 0.75, 2e-3);  // L covers 3 of 4
 }
 
 TEST(RegionPolygon, ManyPointConcaveConserves) {
@@ -476,6 +524,23 @@ TEST(RegionMask, SkewedUvsMatchFineGrid) {
         sum += cov(*m, c) * area(c);
     }
     EXPECT_NEAR(sum, cov(*m, face) * area(face), 1e-13);  // conservation
+}
+
+TEST(RegionMask, CoverageAtIsThePixelUnderThePoint) {
+    // Same face as above: the per-point value is the pixel its UV falls in,
+    // so the grid mean of coverageAt is the brute-force mean of the same
+    // points (up to the few points on the fan's diagonal, where the two UV
+    // maps meet) and the node's exact coverage to O(1/N).
+    const Poly face = {Vec3(0, 0, 0), Vec3(2, 0, 0), Vec3(2.2, 1.5, 0), Vec3(-0.1, 1.2, 0)};
+    const std::vector<Vec2> uvs = {{0.1, -0.1}, {0.95, 0.2}, {0.8, 1.1}, {-0.05, 0.7}};
+    const int h = 8, w = 8;
+    const std::vector<float> mask = noise(h, w);
+    const auto m = makeMaskRegion(mask, h, w, face, uvs);
+    const int samples = 400;
+    EXPECT_NEAR(meanAt(*m, face, samples), bruteForce(mask, h, w, face, uvs, face, samples), 1e-4);
+    EXPECT_NEAR(meanAt(*m, face, samples), cov(*m, face), 2e-3);
+    // Corner 0 has UV (0.1, -0.1): clamped to row 0, column 0.
+    EXPECT_NEAR(m->coverageAt(Vec3(1e-6, 1e-6, 0)), mask[0], 1e-9);
 }
 
 TEST(RegionMask, RotatedFootprintConservesAcrossLevels) {

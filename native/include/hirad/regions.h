@@ -28,6 +28,12 @@ class Region {
     // (paper Fig. 5: Disjoint(R, Q), Contained(R, Q)). tol = 1e-9.
     Overlap classify(const Vec3* corners, int count) const;
 
+    // The region's coverage at one point of the face's plane (the point is
+    // projected onto it): for a polygon 1 inside (boundary included) and 0
+    // outside; for a mask the value of the pixel under the point, border
+    // pixels extended outward. The mean of coverageAt over Q is coverage(Q).
+    virtual double coverageAt(const Vec3& point) const = 0;
+
     virtual std::string ToString() const = 0;
 };
 

@@ -107,7 +107,9 @@ class Solver {
     // Points off the face are clamped onto it. Throws InvalidInput for a bad
     // face id or a non-finite point. Smooth across elements and across faces
     // that share an edge and are nearly coplanar (irradiance is averaged at
-    // vertices, then multiplied by each face's own reflectance).
+    // vertices, then multiplied by each face's own reflectance). The emission
+    // is exact at the point: the face's own plus each light's coverage there
+    // (a polygon's edge stays sharp whatever the mesh; a mask gives its pixel).
     std::vector<Rgb> radiosityAt(const std::vector<int>& faces,
                                  const std::vector<Vec3>& points) const;
 
@@ -151,7 +153,7 @@ class Solver {
   private:
     struct Impl;
     std::unique_ptr<Impl> impl_;
-    void applyLightUpdate(int face, const struct LightRecord* added, UpdateMethod method,
+    void applyLightUpdate(int face, const struct LightRecord* light, UpdateMethod method,
                           bool refine);
     void checkOverlap(const struct LightRecord& light) const;
     void checkLightCall(int face, const Rgb& emission, UpdateMethod method, const char* what) const;
