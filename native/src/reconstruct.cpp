@@ -35,7 +35,7 @@ Reconstruction::Reconstruction(const SolverState& st, tbb::task_arena& arena) : 
         const Element& el = st.elements[e];
         if (!el.leaf()) continue;
         boundaryOf_[e] = leaves++;
-        for (int k = 0; k < el.numCorners; ++k) corners_[key(el.corners[k])].push_back(e);
+        addCorners(e);
     }
     boundaries_.resize(leaves);
     arena.execute([&] {
@@ -46,6 +46,78 @@ Reconstruction::Reconstruction(const SolverState& st, tbb::task_arena& arena) : 
             }
         });
     });
+}
+
+void Reconstruction::addCorners(int leaf) {
+    const Element& el = st_.elements[leaf];
+    for (int k = 0; k < el.numCorners; ++k) corners_[key(el.corners[k])].push_back(leaf);
+}
+
+void Reconstruction::removeCorners(int leaf) {
+    const Element& el = st_.elements[leaf];
+    for (int k = 0; k < el.numCorners; ++k) {
+        auto it = corners_.find(key(el.corners[k]));
+        if (it == corners_.end()) continue;
+        std::vector<int>& v = it->second;
+        v.erase(std::remove(v.begin(), v.end(), leaf), v.end());
+        if (v.empty()) corners_.erase(it);
+    }
+}
+
+void Reconstruction::update(tbb::task_arena& arena) {
+    const int before = static_cast<int>(boundaryOf_.size());
+    const int n = static_cast<int>(st_.elements.size());
+    boundaryOf_.resize(n, -1);
+    // The region that changed: the split leaves (their children cover the same).
+    Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+    auto grow = [&](const Element& el) {
+        for (int k = 0; k < el.numCorners; ++k) {
+            lo = lo.cwiseMin(el.corners[k]);
+            hi = hi.cwiseMax(el.corners[k]);
+        }
+    };
+    for (int e = 0; e < before; ++e) {
+        if (boundaryOf_[e] < 0 || st_.elements[e].leaf()) continue;
+        removeCorners(e);
+        grow(st_.elements[e]);
+        boundaryOf_[e] = -1;  // its slot in boundaries_ stays unused
+    }
+    std::vector<int> rebuild;
+    for (int e = before; e < n; ++e) {
+        if (!st_.elements[e].leaf()) continue;
+        boundaryOf_[e] = static_cast<int>(boundaries_.size());
+        boundaries_.emplace_back();
+        addCorners(e);
+        rebuild.push_back(e);
+    }
+    if (lo.x() <= hi.x()) {
+        const Vec3 pad = Vec3::Constant(4 * quantum_);
+        lo -= pad;
+        hi += pad;
+        for (int e = 0; e < before; ++e) {
+            if (boundaryOf_[e] < 0) continue;
+            const Element& el = st_.elements[e];
+            bool touches = true;
+            Vec3 elo = el.corners[0], ehi = el.corners[0];
+            for (int k = 1; k < el.numCorners; ++k) {
+                elo = elo.cwiseMin(el.corners[k]);
+                ehi = ehi.cwiseMax(el.corners[k]);
+            }
+            for (int a = 0; a < 3; ++a) touches &= elo[a] <= hi[a] && ehi[a] >= lo[a];
+            if (touches) rebuild.push_back(e);
+        }
+    }
+    arena.execute([&] {
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, rebuild.size(), 16),
+                          [&](const tbb::blocked_range<size_t>& r) {
+                              RayFpuScope fpu;
+                              for (size_t i = r.begin(); i < r.end(); ++i) {
+                                  const int e = rebuild[i];
+                                  boundaries_[boundaryOf_[e]] = buildBoundary(e);
+                              }
+                          });
+    });
+    refreshValues(arena);
 }
 
 Reconstruction::Key Reconstruction::key(const Vec3& p) const {

@@ -36,6 +36,14 @@ class Reconstruction {
     // (the mesh must be unchanged since construction).
     void refreshValues(tbb::task_arena& arena);
 
+    // Brings the reconstruction up to date after elements were split (only
+    // appended, none removed since construction): the boundaries of the new
+    // leaves, and of the old leaves near the split ones (their T-vertices and
+    // averaging partners may have changed), are rebuilt; every value is
+    // refreshed. Equivalent to constructing anew, at a cost proportional to
+    // the changed region.
+    void update(tbb::task_arena& arena);
+
     // The leaf of face `face` that contains x (or is nearest to it).
     int locateLeaf(int face, const Vec3& x) const;
 
@@ -67,6 +75,8 @@ class Reconstruction {
         std::vector<std::uint8_t> isCorner;  // vertex is one of the leaf's own corners
     };
     void computeValues(int leaf, Boundary& b) const;
+    void addCorners(int leaf);
+    void removeCorners(int leaf);
 
     Key key(const Vec3& p) const;
     // Leaves with a corner at p on a surface compatible with normal n.

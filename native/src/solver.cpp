@@ -313,7 +313,7 @@ void Solver::applyLightUpdate(int face, const LightRecord* light, UpdateMethod m
         if (st.elements.size() == elementsAtStart) {
             impl_->reconstruction->refreshValues(arena);  // same mesh: values only
         } else {
-            impl_->reconstruction = std::make_unique<Reconstruction>(st, arena);
+            impl_->reconstruction->update(arena);  // split elements: the changed region
         }
     }
     SolverStats& s = impl_->state->stats;

@@ -1,0 +1,104 @@
+// The smooth reconstruction (native/src/reconstruct.h): an incremental update
+// after elements split must give exactly what a reconstruction built anew
+// gives, since AR updates rely on it.
+#include "reconstruct.h"
+
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
+#include <vector>
+
+#include "patches.h"
+
+namespace hirad {
+namespace {
+
+// Two coplanar unit quads side by side on z = 0 (their shared edge makes
+// T-vertices across faces) and a wall standing on the first one's far edge.
+Scene floorAndWall() {
+    Scene s;
+    const std::vector<Vec3> v = {{0, 0, 0}, {1, 0, 0}, {2, 0, 0}, {0, 1, 0},
+                                 {1, 1, 0}, {2, 1, 0}, {0, 1, 1}, {1, 1, 1}};
+    s.addMesh(v, {4, 4, 4}, {0, 1, 4, 3, 1, 2, 5, 4, 3, 4, 7, 6},
+              {Rgb(0.5, 0.5, 0.5), Rgb(0.6, 0.4, 0.3), Rgb(0.7, 0.7, 0.7)});
+    return s;
+}
+
+std::unique_ptr<SolverState> makeState(const Scene& scene) {
+    auto st = std::make_unique<SolverState>();
+    st->scene = scene;
+    std::vector<RootPatch> roots;
+    st->faceFirstRoot.assign(scene.numFaces(), 0);
+    st->faceNumRoots.assign(scene.numFaces(), 0);
+    for (int f = 0; f < scene.numFaces(); ++f) {
+        st->faceFirstRoot[f] = static_cast<int>(roots.size());
+        facePatches(scene, f, roots);
+        st->faceNumRoots[f] = static_cast<int>(roots.size()) - st->faceFirstRoot[f];
+    }
+    st->numRoots = static_cast<int>(roots.size());
+    std::vector<std::array<Vec3, 3>> triangles;
+    for (const RootPatch& r : roots) {
+        Element e;
+        e.numCorners = r.numCorners;
+        for (int k = 0; k < r.numCorners; ++k) e.corners[k] = r.corners[k];
+        e.face = r.face;
+        e.reflectance = scene.reflectance(r.face);
+        updateGeometry(e);
+        st->elements.push_back(e);
+        triangles.push_back({r.corners[0], r.corners[1], r.corners[2]});
+        triangles.push_back({r.corners[0], r.corners[2], r.corners[3]});
+    }
+    st->minArea = 1e-4;
+    st->visibility = makeEmbreeVisibility(triangles);
+    return st;
+}
+
+// Irradiance that differs per leaf, so that any averaging difference shows.
+void setIrradiance(SolverState& st) {
+    for (Element& e : st.elements) {
+        const Vec3& c = e.centroid;
+        e.irradiance = Rgb(1 + c.x() + 2 * c.y() * c.y(), 2 + std::sin(3 * c.x()), 1 + c.z());
+    }
+}
+
+void splitLeavesNear(SolverState& st, const Vec3& p, double r) {
+    const int n = static_cast<int>(st.elements.size());
+    for (int e = 0; e < n; ++e) {
+        if (st.elements[e].leaf() && (st.elements[e].centroid - p).norm() < r) {
+            subdivide(st.elements, e);
+        }
+    }
+}
+
+TEST(Reconstruction, UpdateAfterSplitsEqualsRebuild) {
+    const Scene scene = floorAndWall();
+    auto st = makeState(scene);
+    tbb::task_arena arena(2);
+    // Uneven levels: everything twice, then a corner region near the shared edge
+    // (x = 1) three more times, partly under the wall (y = 1).
+    for (int k = 0; k < 2; ++k) splitLeavesNear(*st, Vec3(1, 0.5, 0), 10);
+    setIrradiance(*st);
+    Reconstruction incremental(*st, arena);
+    for (int k = 0; k < 3; ++k) splitLeavesNear(*st, Vec3(0.9, 0.8, 0), 0.35);
+    setIrradiance(*st);
+    incremental.update(arena);
+    const Reconstruction rebuilt(*st, arena);
+
+    int compared = 0;
+    for (int f = 0; f < scene.numFaces(); ++f) {
+        for (int a = 0; a <= 40; ++a) {
+            for (int b = 0; b <= 40; ++b) {
+                const double s = a / 40.0, t = b / 40.0;
+                const Vec3 x = f == 0 ? Vec3(s, t, 0) : f == 1 ? Vec3(1 + s, t, 0) : Vec3(s, 1, t);
+                const Rgb u = incremental.radiosityAt(f, x), v = rebuilt.radiosityAt(f, x);
+                ASSERT_TRUE((u == v).all()) << "face " << f << " at " << x.transpose();
+                ++compared;
+            }
+        }
+    }
+    EXPECT_EQ(compared, 3 * 41 * 41);
+}
+
+}  // namespace
+}  // namespace hirad
