@@ -120,6 +120,15 @@ struct Solver::Impl {
     std::unique_ptr<SolverState> state;
     std::unique_ptr<Reconstruction> reconstruction;
     SolverStats emptyStats;
+    // One arena for the solver's lifetime: light updates take milliseconds,
+    // and a new arena per call costs a noticeable part of that.
+    mutable std::unique_ptr<tbb::task_arena> arena;
+    tbb::task_arena& workers(int threads) const {
+        if (!arena || arena->max_concurrency() != threads) {
+            arena = std::make_unique<tbb::task_arena>(threads);
+        }
+        return *arena;
+    }
 
     const SolverState& solvedState() const {
         if (!state) throw std::logic_error("hirad: call solve() first");
@@ -296,8 +305,7 @@ void Solver::applyLightUpdate(int face, const LightRecord* light, UpdateMethod m
         impl_->reconstruction = std::move(recon);
     } else {
         SolverState& st = *impl_->state;
-        const int threads = st.stats.threads > 0 ? st.stats.threads : 1;
-        tbb::task_arena arena(threads);
+        tbb::task_arena& arena = impl_->workers(st.stats.threads > 0 ? st.stats.threads : 1);
         const size_t elementsAtStart = st.elements.size();
         if (method == UpdateMethod::kAR && light) refineForLight(st, *light);
         setFaceEmission(st, face, impl_->lights);
@@ -455,8 +463,7 @@ std::vector<Rgb> Solver::radiosityAt(const std::vector<int>& faces,
     std::vector<std::vector<const LightRecord*>> lightsOn(st.scene.numFaces());
     for (const LightRecord& l : impl_->lights) lightsOn[l.face].push_back(&l);
     std::vector<Rgb> out(faces.size());
-    const int threads = st.stats.threads > 0 ? st.stats.threads : 1;
-    tbb::task_arena arena(threads);
+    tbb::task_arena& arena = impl_->workers(st.stats.threads > 0 ? st.stats.threads : 1);
     arena.execute([&] {
         tbb::parallel_for(
             tbb::blocked_range<size_t>(0, faces.size(), 1024),
