@@ -305,6 +305,7 @@ struct Method {
     UpdateMethod method = UpdateMethod::kAR;
     bool refineReceivers = false;
     int steps = 1 << 30;  // runs the first `steps` steps only
+    bool fold = true;     // Solver::setFoldOnRemove
 };
 
 struct Experiment {
@@ -416,6 +417,7 @@ ExperimentResult runExperiment(const Experiment& ex) {
             ch.solver->solve();
             const double seconds = secondsSince(start);
             ch.solver->setRefineReceivers(ch.method->refineReceivers);
+            ch.solver->setFoldOnRemove(ch.method->fold);
             ch.base = snapshot(*ch.solver, ex.probes);
             if (base.empty()) {
                 base = ch.base;
@@ -760,13 +762,17 @@ int run(const Options& opt) {
                     {"2 pentagon on (right)", 1, -1, 2, false},
                     {"3 quad off", -1, 0, 1, false},
                     {"removal back to base", -1, 1, 3, true}};
-        ex.methods = {ar, fe, {"ar+recv", UpdateMethod::kAR, true, 1}};
+        ex.methods = {ar,
+                      fe,
+                      {"ar+recv", UpdateMethod::kAR, true, 1},
+                      {"ar keep", UpdateMethod::kAR, false, 1 << 30, false}};
         const ExperimentResult r = runExperiment(ex);
         rows.insert(rows.end(), r.rows.begin(), r.rows.end());
         quadNaive = r.naive[0];
         std::printf(
-            "ar+recv: AR with setRefineReceivers(true). removal row: errors against the "
-            "chain's own base solution,\n  speedup against the base solve().\n");
+            "ar+recv: AR with setRefineReceivers(true). ar keep: AR with setFoldOnRemove(false)\n"
+            "  (ar folds: the last removal puts the mesh back). removal row: errors against the "
+            "chain's own base\n  solution, speedup against the base solve().\n");
         std::printf(
             "paper §4 (Pentium III): step 1 naive 126.28 s, AR 3.08 s (41x), FE 0.82 s "
             "(154x); step 2 172 / 4 / 0.8 s;\n  step 3 92 / 1.5 / 0.8 s\n");

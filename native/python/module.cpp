@@ -827,6 +827,16 @@ previous solution.)doc")
             py::arg("on"),
             "AR option: the new light's links may also refine their receivers (sharper new "
             "shadows).")
+        .def(
+            "set_fold_on_remove",
+            [](PySolver& s, bool on) {
+                BusyGuard guard(s);
+                s.solver->setFoldOnRemove(on);
+            },
+            py::arg("on"),
+            "Mesh folding (on by default): removing a light that AR refined for puts the mesh "
+            "back as it was before it, once every later AR light is gone too. Off keeps AR's "
+            "refinement.")
         .def("radiosity_at", &radiosityAt, py::arg("face_ids"), py::arg("points"),
              R"doc(Outgoing radiance (emission included) at world points on given faces.
 

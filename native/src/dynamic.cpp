@@ -161,6 +161,42 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, int face, bool ref
     s.stats.lastChange = change;
 }
 
+bool ArJournal::changed() const {
+    for (std::uint8_t k : saved) {
+        if (k) return true;
+    }
+    return false;
+}
+
+ArJournal beginJournal(const SolverState& s, int light) {
+    ArJournal j;
+    j.light = light;
+    j.elementsBefore = static_cast<int>(s.elements.size());
+    j.saved.assign(s.elements.size(), 0);
+    j.oldLinks.resize(s.elements.size());
+    return j;
+}
+
+void foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& lights) {
+    const int before = j.elementsBefore;
+    for (int r = 0; r < before; ++r) {
+        if (j.saved[r]) s.links[r] = std::move(j.oldLinks[r]);
+    }
+    std::vector<int> faces;
+    for (int e = 0; e < before; ++e) {
+        Element& el = s.elements[e];
+        if (el.firstChild >= before) {
+            el.firstChild = -1;
+            faces.push_back(el.face);
+        }
+    }
+    s.elements.resize(before);
+    s.links.resize(before);
+    std::sort(faces.begin(), faces.end());
+    faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
+    for (int f : faces) setFaceEmission(s, f, lights);
+}
+
 bool naiveFacePatches(const Scene& scene, int f, const std::vector<LightRecord>& lights,
                       std::vector<RootPatch>& out) {
     std::vector<RootPatch> roots;

@@ -42,6 +42,17 @@ int refineForLight(SolverState& s, const LightRecord& light);
 void incrementalSolve(SolverState& s, tbb::task_arena& arena, int face, bool refineSources,
                       bool refineReceivers, const std::vector<LightRecord>& lights);
 
+// Mesh folding (Shaw 1997, "Hierarchical radiosity for dynamic
+// environments"): an empty journal for AR light `light` on the current mesh;
+// point s.journal at it while the light's refinement runs.
+ArJournal beginJournal(const SolverState& s, int light);
+
+// Puts the mesh back as it was when journal j began: the old receivers' link
+// lists, the element prefix, leaves for the nodes split since; the faces
+// whose leaves came back get their emission invariant again. Radiosities are
+// left for the sweeps that follow.
+void foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& lights);
+
 // Naive: the root patches of face f split along the light polygons' edges,
 // so each lies wholly inside or outside every light (convex pieces, fan
 // triangulated). Returns false when the face has zero area.

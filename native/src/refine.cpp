@@ -378,6 +378,18 @@ void linkRoots(SolverState& st, tbb::task_arena& arena) {
     });
 }
 
+namespace {
+
+// Keeps receiver r's link list in the journal before its first change.
+void saveLinks(SolverState& st, int r) {
+    ArJournal* j = st.journal;
+    if (j == nullptr || r >= j->elementsBefore || j->saved[r]) return;
+    j->saved[r] = 1;
+    j->oldLinks[r] = st.links[r];
+}
+
+}  // namespace
+
 bool refinePass(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
     std::vector<std::vector<std::uint8_t>> actions(n);
@@ -427,6 +439,7 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
                               RayCounter rays;
                               for (int ri = range.begin(); ri < range.end(); ++ri) {
                                   if (actions[ri].empty()) continue;
+                                  saveLinks(st, ri);  // this task owns ri's slot
                                   std::vector<Link> kept;
                                   std::vector<Link> old = std::move(st.links[ri]);
                                   kept.reserve(old.size());
@@ -458,6 +471,7 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
     });
     for (size_t c = 0; c < pushed.size(); ++c) {
         if (!pushed[c].empty()) {
+            saveLinks(st, static_cast<int>(c));
             st.links[c].insert(st.links[c].end(), pushed[c].begin(), pushed[c].end());
         }
     }

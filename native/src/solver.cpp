@@ -117,6 +117,15 @@ struct Solver::Impl {
     std::vector<LightRecord> lights;
     int nextLightId = 0;
     bool refineReceivers = false;
+    bool foldOnRemove = true;
+    // AR adds that can still be folded, oldest first (see setFoldOnRemove).
+    std::vector<ArJournal> journals;
+    bool hasLight(int id) const {
+        for (const LightRecord& l : lights) {
+            if (l.id == id) return true;
+        }
+        return false;
+    }
     std::unique_ptr<SolverState> state;
     std::unique_ptr<Reconstruction> reconstruction;
     SolverStats emptyStats;
@@ -237,6 +246,7 @@ void Solver::solve(const ProgressCallback& progress) {
     auto st = solveFromScratch(impl_->scene, impl_->settings, impl_->lights, progress, recon);
     impl_->state = std::move(st);
     impl_->reconstruction = std::move(recon);
+    impl_->journals.clear();
 }
 
 bool Solver::solved() const { return impl_->state != nullptr; }
@@ -283,6 +293,11 @@ void facePlane(const Scene& scene, int f, Vec3& point, Vec3& normal, double& siz
 
 void Solver::setRefineReceivers(bool on) { impl_->refineReceivers = on; }
 
+void Solver::setFoldOnRemove(bool on) {
+    impl_->foldOnRemove = on;
+    if (!on) impl_->journals.clear();
+}
+
 std::vector<LightInfo> Solver::lights() const {
     std::vector<LightInfo> out;
     for (const LightRecord& l : impl_->lights) out.push_back({l.id, l.face, l.kind, l.emission});
@@ -293,7 +308,7 @@ std::vector<LightInfo> Solver::lights() const {
 // light added, removed or changed on face `face`; `light` is the light added
 // or changed (AR refines its source quadtree first), null for a removal.
 void Solver::applyLightUpdate(int face, const LightRecord* light, UpdateMethod method,
-                              bool refine) {
+                              LightChange change) {
     const auto start = Clock::now();
     const std::int64_t elementsBefore =
         impl_->state ? static_cast<std::int64_t>(impl_->state->elements.size()) : 0;
@@ -303,14 +318,39 @@ void Solver::applyLightUpdate(int face, const LightRecord* light, UpdateMethod m
         auto st = solveFromScratch(impl_->scene, impl_->settings, impl_->lights, {}, recon);
         impl_->state = std::move(st);
         impl_->reconstruction = std::move(recon);
+        impl_->journals.clear();
     } else {
         SolverState& st = *impl_->state;
         tbb::task_arena& arena = impl_->workers(st.stats.threads > 0 ? st.stats.threads : 1);
         const size_t elementsAtStart = st.elements.size();
-        if (method == UpdateMethod::kAR && light) refineForLight(st, *light);
+        bool folded = false;
+        if (change == LightChange::kRemove && impl_->foldOnRemove) {
+            // The latest AR lights first, while they are gone.
+            while (!impl_->journals.empty() && !impl_->hasLight(impl_->journals.back().light)) {
+                foldJournal(st, impl_->journals.back(), impl_->lights);
+                impl_->journals.pop_back();
+                folded = true;
+            }
+        }
+        const bool ar = method == UpdateMethod::kAR && change != LightChange::kRemove;
+        ArJournal journal;
+        if (ar) {
+            journal = beginJournal(st, light->id);
+            st.journal = &journal;
+            refineForLight(st, *light);
+        }
         setFaceEmission(st, face, impl_->lights);
-        incrementalSolve(st, arena, face, method == UpdateMethod::kAR && refine,
-                         impl_->refineReceivers, impl_->lights);
+        incrementalSolve(st, arena, face, ar, impl_->refineReceivers, impl_->lights);
+        st.journal = nullptr;
+        if (ar && (st.elements.size() > elementsAtStart || journal.changed())) {
+            // An added light's refinement can be folded later; a change's
+            // refinement cannot, and it pins what came before it.
+            if (change == LightChange::kAdd && impl_->foldOnRemove) {
+                impl_->journals.push_back(std::move(journal));
+            } else {
+                impl_->journals.clear();
+            }
+        }
         SolverStats& s = st.stats;
         s.elements = static_cast<std::int64_t>(st.elements.size());
         s.leaves = 0;
@@ -318,7 +358,9 @@ void Solver::applyLightUpdate(int face, const LightRecord* light, UpdateMethod m
         s.links = 0;
         for (const auto& l : st.links) s.links += static_cast<std::int64_t>(l.size());
         s.rays = st.rays.load();
-        if (st.elements.size() == elementsAtStart) {
+        if (folded) {
+            impl_->reconstruction = std::make_unique<Reconstruction>(st, arena);  // fewer elements
+        } else if (st.elements.size() == elementsAtStart) {
             impl_->reconstruction->refreshValues(arena);  // same mesh: values only
         } else {
             impl_->reconstruction->update(arena);  // split elements: the changed region
@@ -401,7 +443,7 @@ int Solver::commitLight(const LightRecord& l, UpdateMethod method) {
     checkOverlap(l);  // the last check: after it the solver changes
     impl_->lights.push_back(l);
     ++impl_->nextLightId;
-    applyLightUpdate(l.face, &impl_->lights.back(), method, true);
+    applyLightUpdate(l.face, &impl_->lights.back(), method, LightChange::kAdd);
     return l.id;
 }
 
@@ -429,14 +471,14 @@ void Solver::removeLight(int light, UpdateMethod method) {
     checkLightCall(impl_->lights[i].face, Rgb::Zero(), method, "remove_light");
     const int face = impl_->lights[i].face;
     impl_->lights.erase(impl_->lights.begin() + i);
-    applyLightUpdate(face, nullptr, method, false);
+    applyLightUpdate(face, nullptr, method, LightChange::kRemove);
 }
 
 void Solver::setLightEmission(int light, const Rgb& emission, UpdateMethod method) {
     const int i = findLight(light);
     checkLightCall(impl_->lights[i].face, emission, method, "set_light_emission");
     impl_->lights[i].emission = emission;
-    applyLightUpdate(impl_->lights[i].face, &impl_->lights[i], method, true);
+    applyLightUpdate(impl_->lights[i].face, &impl_->lights[i], method, LightChange::kChange);
 }
 
 std::vector<Rgb> Solver::radiosityAt(const std::vector<int>& faces,

@@ -30,6 +30,18 @@ struct LightRecord {
     Rgb emission = Rgb::Zero();
 };
 
+// AR's undo record (mesh folding, after Shaw 1997): what the refinement for
+// one AR light changed, so that removing the light puts the mesh back as it
+// was. Elements are only ever appended, so the old mesh is a prefix; the
+// link lists of old receivers that changed are kept whole.
+struct ArJournal {
+    int light = -1;
+    int elementsBefore = 0;
+    std::vector<std::uint8_t> saved;          // per old element: its list is kept below
+    std::vector<std::vector<Link>> oldLinks;  // per old element, when saved
+    bool changed() const;
+};
+
 struct SolverState {
     Scene scene;
     SolverSettings settings;
@@ -55,6 +67,8 @@ struct SolverState {
     // flagged when it splits); receivers split only if allowed.
     std::vector<std::uint8_t> refineSource;
     bool receiverSplits = true;
+    // When set, refinement records the old link lists it replaces here.
+    ArJournal* journal = nullptr;
 
     std::atomic<std::int64_t> rays{0};
     std::atomic<std::int64_t> rayNanoseconds{0};  // summed over threads

@@ -253,3 +253,61 @@ def test_mask_with_hard_edge_matches_polygon_light():
     err = face_error(a.face_radiosity(), b.face_radiosity(), areas)
     print("hard-edged mask vs polygon light (FE)", err)
     assert err < 0.01
+
+
+def mesh_size(s):
+    st = s.stats()
+    return st["elements"], st["links"]
+
+
+def test_fold_on_remove_restores_the_mesh():
+    # Mesh folding: removing AR lights puts the mesh back, latest first; a light removed
+    # while a later AR light still stands keeps its refinement until that one goes too.
+    scene, face = cornell()
+    s = solved(scene)
+    base, base_mesh = s.elements(), mesh_size(s)
+    a = s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="ar")
+    after_a = mesh_size(s)
+    b = s.add_light(face["right_wall"], SIDE_PENTAGON, LIGHT, method="ar")
+    assert mesh_size(s)[0] > after_a[0] > base_mesh[0]
+    s.remove_light(b, method="ar")
+    assert mesh_size(s) == after_a
+    b = s.add_light(face["right_wall"], SIDE_PENTAGON, LIGHT, method="ar")
+    with_both = mesh_size(s)
+    s.remove_light(a, method="ar")  # b came later: a's nodes stay for now
+    assert mesh_size(s) == with_both
+    s.remove_light(b, method="fe")  # any method folds
+    assert mesh_size(s) == base_mesh
+    folded = s.elements()
+    np.testing.assert_array_equal(folded["parent"], base["parent"])
+    np.testing.assert_array_equal(folded["area"], base["area"])
+    # The same mesh and links as the base: the radiosities agree to the sweeps' tolerance
+    # (1e-4 of the largest radiosity per sweep).
+    top = base["radiosity"].max()
+    assert np.abs(folded["radiosity"] - base["radiosity"]).max() < 1e-3 * top
+
+
+def test_fold_off_keeps_the_refinement():
+    scene, face = cornell()
+    s = solved(scene)
+    s.set_fold_on_remove(False)
+    base = s.face_radiosity()
+    a = s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="ar")
+    refined = mesh_size(s)
+    s.remove_light(a, method="ar")
+    assert mesh_size(s) == refined
+    err = face_error(s.face_radiosity(), base, face_areas(s, scene))
+    assert err < 5e-3
+
+
+def test_ar_change_pins_the_refinement_before_it():
+    # An AR emission change refines again and cannot be undone by removing one light:
+    # after it, removals keep the mesh.
+    scene, face = cornell()
+    s = solved(scene)
+    a = s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="ar")
+    s.set_light_emission(a, 4 * LIGHT, method="ar")
+    changed = mesh_size(s)
+    assert s.stats()["links_added"] > 0  # the brighter light refined further
+    s.remove_light(a, method="ar")
+    assert mesh_size(s) == changed

@@ -143,6 +143,13 @@ class Solver {
     // (sharper new shadows, at a cost). Off by default, as in the paper.
     void setRefineReceivers(bool on);
 
+    // Mesh folding (Shaw 1997): removing a light that AR refined for puts
+    // the mesh back as it was before the light (its nodes and links go), if
+    // no later AR update changed the mesh after it; else its refinement is
+    // kept. Folding happens as soon as every later AR light is gone too. On
+    // by default; off keeps every AR refinement (the mesh only grows).
+    void setFoldOnRemove(bool on);
+
     const SolverStats& stats() const;
     const SolverSettings& settings() const;
 
@@ -153,8 +160,9 @@ class Solver {
   private:
     struct Impl;
     std::unique_ptr<Impl> impl_;
+    enum class LightChange { kAdd, kRemove, kChange };
     void applyLightUpdate(int face, const struct LightRecord* light, UpdateMethod method,
-                          bool refine);
+                          LightChange change);
     void checkOverlap(const struct LightRecord& light) const;
     void checkLightCall(int face, const Rgb& emission, UpdateMethod method, const char* what) const;
     int commitLight(const struct LightRecord& light, UpdateMethod method);
