@@ -1,0 +1,1 @@
+"""Blender-free core of the HiRad add-on: plain Python and numpy, never bpy."""
