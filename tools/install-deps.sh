@@ -13,7 +13,8 @@ packages=(
 # Extra groups, e.g. `install-deps.sh blender` for the add-on's tests.
 for extra in "$@"; do
   case "$extra" in
-    blender) packages+=(blender) ;;
+    # xvfb: a virtual X display for the one test of the interactive (modal) solve.
+    blender) packages+=(blender xvfb xauth) ;;
     *) echo "install-deps.sh: unknown group '$extra'" >&2; exit 2 ;;
   esac
 done

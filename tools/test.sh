@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Every test: C++ (GoogleTest via ctest), Python (pytest on _hirad), the same
-# C++ tests under AddressSanitizer + UndefinedBehaviorSanitizer, and the
-# clang-format check.
+# Every test: C++ (GoogleTest via ctest), Python (pytest on _hirad and addon/core), the
+# same C++ tests under AddressSanitizer + UndefinedBehaviorSanitizer, the clang-format
+# check, and the add-on's tests inside headless Blender.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+bash tools/install-deps.sh blender
 bash tools/build.sh
 
 echo "== clang-format"
@@ -22,3 +23,6 @@ ctest --test-dir build --output-on-failure
 
 echo "== Python tests"
 PYTHONPATH=addon /usr/bin/python3 -m pytest tests/python -q
+
+echo "== Blender tests (add-on, headless)"
+bash tools/blender-tests.sh

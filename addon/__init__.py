@@ -1,0 +1,28 @@
+"""HiRad: hierarchical radiosity with dynamic painted lights, for Blender.
+
+This file only registers; the add-on's logic is in blender/ (bpy glue) and core/ (no bpy).
+"""
+
+bl_info = {
+    "name": "HiRad",
+    "author": "HiRad developers",
+    "version": (0, 1, 0),
+    "blender": (3, 4, 0),
+    "location": "3D View > Sidebar > HiRad",
+    "description": "Hierarchical radiosity: solve, paint lights, bake color attributes and "
+    "lightmaps",
+    "doc_url": "",
+    "category": "Lighting",
+}
+
+
+def register():
+    from .blender import register as register_blender
+
+    register_blender()
+
+
+def unregister():
+    from .blender import unregister as unregister_blender
+
+    unregister_blender()

@@ -1,0 +1,119 @@
+"""The viewport preview of `hirad_radiosity`: a HiRad material on every slot, and back.
+
+Turning the preview on records, per object, each material slot's link and object-level
+material (in `obj.hirad.preview_slots`, saved with the file), then links every slot to the
+object and puts the preview material there; mesh-level materials are never changed (an
+object without slots gets one empty slot, removed again afterwards). Turning it off writes the
+recorded values back, so the slots are exactly as before, and removes the preview material
+once nothing uses it.
+"""
+
+import bpy
+
+from .bake import ATTRIBUTE
+
+MATERIAL_NAME = "HiRad Preview"
+
+
+def preview_material():
+    """The preview material: Attribute `hirad_radiosity` -> Emission (strength 1) -> Output,
+    so Material Preview and renders show the baked radiance as is."""
+    material = bpy.data.materials.get(MATERIAL_NAME)
+    if material is not None:
+        return material
+    material = bpy.data.materials.new(MATERIAL_NAME)
+    if bpy.app.version < (5, 0, 0):  # 5.0 deprecates use_nodes: materials always use nodes
+        material.use_nodes = True
+    nodes, links = material.node_tree.nodes, material.node_tree.links
+    nodes.clear()
+    attribute = nodes.new("ShaderNodeAttribute")
+    attribute.attribute_name = ATTRIBUTE
+    emission = nodes.new("ShaderNodeEmission")
+    emission.inputs["Strength"].default_value = 1.0
+    output = nodes.new("ShaderNodeOutputMaterial")
+    attribute.location, emission.location, output.location = (-400, 0), (-150, 0), (100, 0)
+    links.new(attribute.outputs["Color"], emission.inputs["Color"])
+    links.new(emission.outputs["Emission"], output.inputs["Surface"])
+    return material
+
+
+def has_baked_colors(obj) -> bool:
+    return obj.type == "MESH" and obj.data is not None and ATTRIBUTE in obj.data.attributes
+
+
+def apply_preview(obj, material) -> None:
+    """Records obj's material slots and shows `material` on all of them."""
+    props = obj.hirad
+    props.preview_slots.clear()
+    props.preview_added_slot = len(obj.material_slots) == 0
+    if props.preview_added_slot:
+        obj.data.materials.append(None)  # one empty slot to hold the preview
+    for slot in obj.material_slots:
+        record = props.preview_slots.add()
+        record.link = slot.link
+        slot.link = "OBJECT"
+        record.material = slot.material
+        slot.material = material
+    props.preview_active = True
+
+
+def restore_materials(obj) -> None:
+    """Puts obj's recorded slot links and object-level materials back."""
+    props = obj.hirad
+    for slot, record in zip(obj.material_slots, props.preview_slots):
+        slot.link = "OBJECT"
+        slot.material = record.material
+        slot.link = record.link
+    if props.preview_added_slot and len(obj.material_slots) > 0:
+        _remove_last_slot(obj)
+    props.preview_slots.clear()
+    props.preview_added_slot = False
+    props.preview_active = False
+
+
+def _remove_last_slot(obj) -> None:
+    """Removes obj's last material slot from the object and its mesh (Mesh.materials.pop()
+    leaves the object's slot count behind in Blender 3.4, the operator does not)."""
+    active = obj.active_material_index
+    obj.active_material_index = len(obj.material_slots) - 1
+    with bpy.context.temp_override(object=obj):
+        bpy.ops.object.material_slot_remove()
+    obj.active_material_index = min(active, max(len(obj.material_slots) - 1, 0))
+
+
+def set_viewport_colors(context, color_type: str) -> str:
+    """Sets the Solid-mode color type of the screen's 3D views; returns the previous one."""
+    previous = ""
+    screen = context.screen
+    for area in screen.areas if screen is not None else ():
+        for space in area.spaces:
+            if space.type == "VIEW_3D":
+                previous = previous or space.shading.color_type
+                space.shading.color_type = color_type
+    return previous
+
+
+def enable(context) -> int:
+    """Preview on for every view-layer object with baked colors; returns how many."""
+    material = preview_material()
+    count = 0
+    for obj in context.view_layer.objects:
+        if has_baked_colors(obj) and not obj.hirad.preview_active:
+            apply_preview(obj, material)
+            count += 1
+    if count == 0 and material.users == 0:
+        bpy.data.materials.remove(material)
+    return count
+
+
+def disable(context) -> int:
+    """Preview off for every object of the file; returns how many were restored."""
+    count = 0
+    for obj in bpy.data.objects:
+        if obj.hirad.preview_active:
+            restore_materials(obj)
+            count += 1
+    material = bpy.data.materials.get(MATERIAL_NAME)
+    if material is not None and material.users == 0:
+        bpy.data.materials.remove(material)
+    return count
