@@ -356,25 +356,21 @@ void markContacts(SolverState& st, int first, int last) {
 void linkRoots(SolverState& st, tbb::task_arena& arena) {
     const int n = st.numRoots;
     st.links.assign(st.elements.size(), {});
-    arena.execute([&] {
-        tbb::parallel_for(tbb::blocked_range<int>(0, n, 1),
-                          [&](const tbb::blocked_range<int>& range) {
-                              RayFpuScope fpu;
-                              RayCounter rays;
-                              for (int ri = range.begin(); ri < range.end(); ++ri) {
-                                  const Element& r = st.elements[ri];
-                                  for (int si = 0; si < n; ++si) {
-                                      if (si == ri) continue;
-                                      const Element& s = st.elements[si];
-                                      if (!anyCornerInFront(r, s) || !anyCornerInFront(s, r))
-                                          continue;
-                                      Link l;
-                                      if (makeLink(st, ri, si, l, rays)) st.links[ri].push_back(l);
-                                  }
-                              }
-                              st.rays += rays.count;
-                              st.rayNanoseconds += rays.nanoseconds;
-                          });
+    chunkedFor(st, arena, n, 1, [&](const tbb::blocked_range<int>& range) {
+        RayFpuScope fpu;
+        RayCounter rays;
+        for (int ri = range.begin(); ri < range.end(); ++ri) {
+            const Element& r = st.elements[ri];
+            for (int si = 0; si < n; ++si) {
+                if (si == ri) continue;
+                const Element& s = st.elements[si];
+                if (!anyCornerInFront(r, s) || !anyCornerInFront(s, r)) continue;
+                Link l;
+                if (makeLink(st, ri, si, l, rays)) st.links[ri].push_back(l);
+            }
+        }
+        st.rays += rays.count;
+        st.rayNanoseconds += rays.nanoseconds;
     });
 }
 
@@ -432,42 +428,38 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
     // pushed links join their receivers' lists after the parallel loop, since
     // an older child may be a receiver being rewritten by another task.
     std::vector<std::vector<Link>> pushed(st.elements.size());
-    arena.execute([&] {
-        tbb::parallel_for(tbb::blocked_range<int>(0, n, 16),
-                          [&](const tbb::blocked_range<int>& range) {
-                              RayFpuScope fpu;
-                              RayCounter rays;
-                              for (int ri = range.begin(); ri < range.end(); ++ri) {
-                                  if (actions[ri].empty()) continue;
-                                  saveLinks(st, ri);  // this task owns ri's slot
-                                  std::vector<Link> kept;
-                                  std::vector<Link> old = std::move(st.links[ri]);
-                                  kept.reserve(old.size());
-                                  for (size_t k = 0; k < old.size(); ++k) {
-                                      const Link& l = old[k];
-                                      const int first = actions[ri][k] == kSplitReceiver
-                                                            ? st.elements[ri].firstChild
-                                                            : st.elements[l.source].firstChild;
-                                      if (actions[ri][k] == kKeep) {
-                                          kept.push_back(l);
-                                      } else if (actions[ri][k] == kSplitReceiver) {
-                                          for (int c = first; c < first + 4; ++c) {
-                                              Link nl;
-                                              if (makeLink(st, c, l.source, nl, rays))
-                                                  pushed[c].push_back(nl);
-                                          }
-                                      } else {
-                                          for (int c = first; c < first + 4; ++c) {
-                                              Link nl;
-                                              if (makeLink(st, ri, c, nl, rays)) kept.push_back(nl);
-                                          }
-                                      }
-                                  }
-                                  st.links[ri] = std::move(kept);
-                              }
-                              st.rays += rays.count;
-                              st.rayNanoseconds += rays.nanoseconds;
-                          });
+    chunkedFor(st, arena, n, 16, [&](const tbb::blocked_range<int>& range) {
+        RayFpuScope fpu;
+        RayCounter rays;
+        for (int ri = range.begin(); ri < range.end(); ++ri) {
+            if (actions[ri].empty()) continue;
+            saveLinks(st, ri);  // this task owns ri's slot
+            std::vector<Link> kept;
+            std::vector<Link> old = std::move(st.links[ri]);
+            kept.reserve(old.size());
+            for (size_t k = 0; k < old.size(); ++k) {
+                const Link& l = old[k];
+                const int first = actions[ri][k] == kSplitReceiver
+                                      ? st.elements[ri].firstChild
+                                      : st.elements[l.source].firstChild;
+                if (actions[ri][k] == kKeep) {
+                    kept.push_back(l);
+                } else if (actions[ri][k] == kSplitReceiver) {
+                    for (int c = first; c < first + 4; ++c) {
+                        Link nl;
+                        if (makeLink(st, c, l.source, nl, rays)) pushed[c].push_back(nl);
+                    }
+                } else {
+                    for (int c = first; c < first + 4; ++c) {
+                        Link nl;
+                        if (makeLink(st, ri, c, nl, rays)) kept.push_back(nl);
+                    }
+                }
+            }
+            st.links[ri] = std::move(kept);
+        }
+        st.rays += rays.count;
+        st.rayNanoseconds += rays.nanoseconds;
     });
     for (size_t c = 0; c < pushed.size(); ++c) {
         if (!pushed[c].empty()) {
@@ -484,39 +476,34 @@ constexpr double kSmoothKernelVariation = 0.1;
 
 void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
-    arena.execute([&] {
-        tbb::parallel_for(
-            tbb::blocked_range<int>(0, n, 64), [&](const tbb::blocked_range<int>& range) {
-                for (int li = range.begin(); li < range.end(); ++li) {
-                    Element& leaf = st.elements[li];
-                    if (!leaf.leaf()) continue;
-                    Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
-                    for (const Link& l : st.links[li]) {
-                        const Rgb t =
-                            double(l.formFactor) * l.visibility * st.elements[l.source].radiosity;
-                        hierarchical += t;
-                        exact += t;
-                    }
-                    for (int a = leaf.parent; a >= 0; a = st.elements[a].parent) {
-                        for (const Link& l : st.links[a]) {
-                            const Element& src = st.elements[l.source];
-                            const Rgb b = double(l.visibility) * src.radiosity;
-                            hierarchical += double(l.formFactor) * b;
-                            // Where the kernel hardly varies across the ancestor
-                            // its mean is the leaf's too: skip the evaluation.
-                            exact += (l.receiverVariation < kSmoothKernelVariation
-                                          ? double(l.formFactor)
-                                          : meanFormFactor(leaf, src)) *
-                                     b;
-                        }
-                    }
-                    for (int c = 0; c < 3; ++c) {
-                        const double scale =
-                            hierarchical[c] > 1e-300 ? exact[c] / hierarchical[c] : 1.0;
-                        leaf.transportScale[c] = std::clamp(scale, 0.5, 2.0);
-                    }
+    chunkedFor(st, arena, n, 64, [&](const tbb::blocked_range<int>& range) {
+        for (int li = range.begin(); li < range.end(); ++li) {
+            Element& leaf = st.elements[li];
+            if (!leaf.leaf()) continue;
+            Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
+            for (const Link& l : st.links[li]) {
+                const Rgb t = double(l.formFactor) * l.visibility * st.elements[l.source].radiosity;
+                hierarchical += t;
+                exact += t;
+            }
+            for (int a = leaf.parent; a >= 0; a = st.elements[a].parent) {
+                for (const Link& l : st.links[a]) {
+                    const Element& src = st.elements[l.source];
+                    const Rgb b = double(l.visibility) * src.radiosity;
+                    hierarchical += double(l.formFactor) * b;
+                    // Where the kernel hardly varies across the ancestor
+                    // its mean is the leaf's too: skip the evaluation.
+                    exact +=
+                        (l.receiverVariation < kSmoothKernelVariation ? double(l.formFactor)
+                                                                      : meanFormFactor(leaf, src)) *
+                        b;
                 }
-            });
+            }
+            for (int c = 0; c < 3; ++c) {
+                const double scale = hierarchical[c] > 1e-300 ? exact[c] / hierarchical[c] : 1.0;
+                leaf.transportScale[c] = std::clamp(scale, 0.5, 2.0);
+            }
+        }
     });
 }
 

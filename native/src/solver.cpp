@@ -168,6 +168,14 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
     st->stats.threads = threads;
     st->stats.minArea = st->minArea;
 
+    double reported = 0;
+    if (progress) {
+        // Long passes (root linking, refinement, the transport correction)
+        // poll between chunks; the fraction does not move there.
+        st->poll = [&] {
+            if (!progress(reported)) throw Cancelled();
+        };
+    }
     auto linkStart = Clock::now();
     linkRoots(*st, arena);
     double linkSeconds = secondsSince(linkStart), gatherSeconds = 0;
@@ -178,7 +186,6 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
     double change = 1;
     bool refining = true;
     int normalizations = 0;
-    double reported = 0;
     while (true) {
         auto t = Clock::now();
         change = gatherSweep(*st, arena);
@@ -221,6 +228,7 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
         }
     }
     if (progress && !progress(1.0)) throw Cancelled();
+    st->poll = nullptr;
 
     SolverStats& s = st->stats;
     s.elements = static_cast<std::int64_t>(st->elements.size());

@@ -3,10 +3,14 @@
 // replaces it whole when a new solve succeeds.
 #pragma once
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -69,10 +73,26 @@ struct SolverState {
     bool receiverSplits = true;
     // When set, refinement records the old link lists it replaces here.
     ArJournal* journal = nullptr;
+    // When set, long parallel loops call it on the calling thread between
+    // chunks (it may throw Cancelled): a full solve stays cancellable.
+    std::function<void()> poll;
 
     std::atomic<std::int64_t> rays{0};
     std::atomic<std::int64_t> rayNanoseconds{0};  // summed over threads
 };
+
+// Runs body(range) over [0, n) in parallel, as a few consecutive chunks
+// with s.poll (if set) called between them. The chunking changes no result.
+template <class Body>
+void chunkedFor(const SolverState& s, tbb::task_arena& arena, int n, int grain, const Body& body) {
+    const int chunks = s.poll ? std::max(1, std::min(16, n / std::max(1, 8 * grain))) : 1;
+    for (int c = 0; c < chunks; ++c) {
+        const int lo = static_cast<int>(std::int64_t{n} * c / chunks);
+        const int hi = static_cast<int>(std::int64_t{n} * (c + 1) / chunks);
+        arena.execute([&] { tbb::parallel_for(tbb::blocked_range<int>(lo, hi, grain), body); });
+        if (s.poll && c + 1 < chunks) s.poll();
+    }
+}
 
 // refine.cpp: sets Element::contact for elements [first, last) by casting a
 // few segments across each, just above its surface.

@@ -70,6 +70,20 @@ def test_progress_and_cancel(room):
     assert s.solved
     np.testing.assert_array_equal(s.face_radiosity(), before)
 
+    # Long passes poll between chunks: a scene of 6 x 6 x 6 quads (216 root patches) calls
+    # back during its root linking, before the first sweep can report a fraction above 0,
+    # and cancelling on the first call stops the solve there.
+    box = _hirad.Scene()
+    builders.unit_cube_inward(box, 0.5, 1.0, n=6)
+    fine = _hirad.Solver(box)
+    fractions = []
+    fine.solve(progress=lambda f: fractions.append(f))
+    assert fractions[:8] == [0.0] * 8
+    calls = []
+    with pytest.raises(_hirad.Cancelled):
+        _hirad.Solver(box).solve(progress=lambda f: calls.append(f) or False)
+    assert calls == [0.0]
+
     # An exception in the callback cancels and comes back as itself.
     def boom(f):
         raise ZeroDivisionError("from the callback")
