@@ -591,41 +591,124 @@ int addLight(PySolver& self, py::handle face, py::handle polygon, py::handle emi
     return self.solver->addLight(f, poly, e, m);
 }
 
-int addMaskLight(PySolver& self, py::handle face, py::handle mask, py::handle uvs,
-                 py::handle emission, py::handle method) {
-    const int f = checkedFace(self, face, "add_mask_light");
-    py::array arr = asRealArray(mask, "mask");
+// A (H, W) float mask in [0, 1] and the face's (n, 2) UVs, checked.
+struct MaskInput {
+    std::vector<float> values;
+    int height = 0, width = 0;
+    std::vector<hirad::Vec2> uvs;
+};
+
+MaskInput asMask(py::handle mask, py::handle uvs, const std::string& where) {
+    py::array arr = asRealArray(mask, where + "mask");
     if (arr.dtype().kind() != 'f') {
-        throw py::value_error("mask must be a float array, got dtype " +
+        throw py::value_error(where + "mask must be a float array, got dtype " +
                               std::string(py::str(arr.dtype())));
     }
     if (arr.ndim() != 2 || arr.shape(0) < 1 || arr.shape(1) < 1) {
-        throw py::value_error("mask must have shape (H, W), got " + shapeString(arr));
+        throw py::value_error(where + "mask must have shape (H, W), got " + shapeString(arr));
     }
-    const DoubleArray md = asDoubles(arr, "mask");
-    std::vector<float> values(static_cast<size_t>(md.size()));
+    MaskInput in;
+    const DoubleArray md = asDoubles(arr, where + "mask");
+    in.values.resize(static_cast<size_t>(md.size()));
     for (py::ssize_t i = 0; i < md.size(); ++i) {
         const double v = md.data()[i];
         if (!std::isfinite(v) || v < 0 || v > 1) {
-            throw py::value_error("mask value " + std::to_string(v) + " at flat index " +
+            throw py::value_error(where + "mask value " + std::to_string(v) + " at flat index " +
                                   std::to_string(i) + " is not in [0, 1]");
         }
-        values[static_cast<size_t>(i)] = static_cast<float>(v);
+        in.values[static_cast<size_t>(i)] = static_cast<float>(v);
     }
-    const DoubleArray uv = asMatrix(uvs, "uvs", -1, 2, "n");
-    std::vector<hirad::Vec2> uvList;
+    const DoubleArray uv = asMatrix(uvs, (where + "uvs").c_str(), -1, 2, "n");
     for (py::ssize_t i = 0; i < uv.size() / 2; ++i) {
-        uvList.emplace_back(uv.data()[2 * i], uv.data()[2 * i + 1]);
-        if (!uvList.back().allFinite()) {
-            throw py::value_error("uvs[" + std::to_string(i) + "] is not finite");
+        in.uvs.emplace_back(uv.data()[2 * i], uv.data()[2 * i + 1]);
+        if (!in.uvs.back().allFinite()) {
+            throw py::value_error(where + "uvs[" + std::to_string(i) + "] is not finite");
         }
     }
+    in.height = static_cast<int>(arr.shape(0));
+    in.width = static_cast<int>(arr.shape(1));
+    return in;
+}
+
+int addMaskLight(PySolver& self, py::handle face, py::handle mask, py::handle uvs,
+                 py::handle emission, py::handle method) {
+    const int f = checkedFace(self, face, "add_mask_light");
+    const MaskInput in = asMask(mask, uvs, "");
     const hirad::Rgb e = asEmission(emission, "emission");
     const hirad::UpdateMethod m = asMethod(method);
-    const int h = static_cast<int>(arr.shape(0)), w = static_cast<int>(arr.shape(1));
     BusyGuard guard(self);
     py::gil_scoped_release release;
-    return self.solver->addMaskLight(f, values, h, w, uvList, e, m);
+    return self.solver->addMaskLight(f, in.values, in.height, in.width, in.uvs, e, m);
+}
+
+// edit_lights(add=[{"face", "polygon" | "mask" + "uvs", "emission"}, ...],
+//             remove=[id, ...], set_emission=[(id, emission), ...], method)
+py::list editLights(PySolver& self, py::handle add, py::handle remove, py::handle setEmission,
+                    py::handle method) {
+    hirad::Solver::LightEdits edits;
+    if (!add.is_none()) {
+        size_t k = 0;
+        for (py::handle item : py::iter(add)) {
+            const std::string where = "add[" + std::to_string(k++) + "]: ";
+            if (!py::isinstance<py::dict>(item)) {
+                throw py::type_error(where +
+                                     "expected a dict with face, emission and polygon "
+                                     "or mask + uvs");
+            }
+            const py::dict d = py::reinterpret_borrow<py::dict>(item);
+            auto field = [&](const char* name) -> py::object {
+                if (!d.contains(name)) throw py::value_error(where + "missing \"" + name + "\"");
+                return d[name];
+            };
+            hirad::Solver::NewLight nl;
+            nl.face = checkedFace(self, field("face"), "edit_lights");
+            nl.emission = asEmission(field("emission"), (where + "emission").c_str());
+            const bool polygon = d.contains("polygon"), masked = d.contains("mask");
+            if (polygon == masked) {
+                throw py::value_error(where + "give either \"polygon\" or \"mask\" (+ \"uvs\")");
+            }
+            if (polygon) {
+                nl.polygon =
+                    toVec3s(asMatrix(d["polygon"], (where + "polygon").c_str(), -1, 3, "M"));
+            } else {
+                MaskInput in = asMask(d["mask"], field("uvs"), where);
+                nl.mask = std::move(in.values);
+                nl.maskHeight = in.height;
+                nl.maskWidth = in.width;
+                nl.uvs = std::move(in.uvs);
+            }
+            edits.add.push_back(std::move(nl));
+        }
+    }
+    if (!remove.is_none()) {
+        size_t k = 0;
+        for (py::handle id : py::iter(remove)) {
+            const std::string where = "remove[" + std::to_string(k++) + "]";
+            edits.remove.push_back(
+                static_cast<int>(asInteger(id, where.c_str(), INT_MIN, INT_MAX)));
+        }
+    }
+    if (!setEmission.is_none()) {
+        size_t k = 0;
+        for (py::handle pair : py::iter(setEmission)) {
+            const std::string where = "set_emission[" + std::to_string(k++) + "]";
+            const py::tuple t = py::reinterpret_borrow<py::object>(pair).cast<py::tuple>();
+            if (t.size() != 2) throw py::value_error(where + ": expected (light id, emission)");
+            edits.setEmission.emplace_back(
+                static_cast<int>(asInteger(t[0], where.c_str(), INT_MIN, INT_MAX)),
+                asEmission(t[1], (where + " emission").c_str()));
+        }
+    }
+    const hirad::UpdateMethod m = asMethod(method);
+    std::vector<int> ids;
+    {
+        BusyGuard guard(self);
+        py::gil_scoped_release release;
+        ids = self.solver->editLights(edits, m);
+    }
+    py::list out;
+    for (int id : ids) out.append(id);
+    return out;
 }
 
 void removeLight(PySolver& self, py::handle light, py::handle method) {
@@ -815,6 +898,13 @@ previous solution.)doc")
              "Adds a light painted as a coverage mask (H, W) in [0, 1] over the face's UVs "
              "(uvs (n, 2): one per face corner; row 0 of the mask is v = 0). Returns its id.")
         .def("remove_light", &removeLight, py::arg("light"), py::arg("method") = "ar")
+        .def("edit_lights", &editLights, py::arg("add") = py::none(),
+             py::arg("remove") = py::none(), py::arg("set_emission") = py::none(),
+             py::arg("method") = "fe",
+             "Many light edits, one update. add: dicts {face, emission, polygon} or {face, "
+             "emission, mask, uvs}; remove: light ids; set_emission: (id, emission) pairs. All "
+             "are checked first (any error raises and changes nothing), then the solution is "
+             "updated once by `method`. Returns the ids of the added lights, in order.")
         .def("set_light_emission", &setLightEmission, py::arg("light"), py::arg("emission"),
              py::arg("method") = "ar")
         .def("lights", &lightsList, "List of dicts: id, face, kind, emission.")

@@ -109,7 +109,7 @@ void setFaceEmission(SolverState& s, int face, const std::vector<LightRecord>& l
 int refineForLight(SolverState& s, const LightRecord& light) {
     // Intersection(R, Q), seed paper Fig. 5, creating the nodes HR had not.
     const int before = static_cast<int>(s.elements.size());
-    s.refineSource.assign(s.elements.size(), 0);
+    s.refineSource.resize(s.elements.size(), 0);  // adds to other lights' flags
     std::vector<int> stack;
     for (int r = s.faceFirstRoot[light.face];
          r < s.faceFirstRoot[light.face] + s.faceNumRoots[light.face]; ++r) {
@@ -136,19 +136,22 @@ int refineForLight(SolverState& s, const LightRecord& light) {
     return after - before;
 }
 
-void incrementalSolve(SolverState& s, tbb::task_arena& arena, int face, bool refineSources,
-                      bool refineReceivers, const std::vector<LightRecord>& lights) {
+void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<int>& faces,
+                      bool refineSources, bool refineReceivers,
+                      const std::vector<LightRecord>& lights) {
     if (refineSources && !s.refineSource.empty()) {
         // The new nodes' links refine by the normal oracle now that they are
         // bright (§3.1); other quadtrees stay unless allowed. The oracle
         // needs the sources' radiosity only: the face's is refreshed after
         // each pass (new children, new emission) without a full sweep.
         s.receiverSplits = refineReceivers;
-        pullFaceRadiosity(s, face);
+        for (int f : faces) pullFaceRadiosity(s, f);
         for (int pass = 0; pass < s.settings.maxIterations; ++pass) {
             if (!refinePass(s, arena)) break;
-            setFaceEmission(s, face, lights);  // new source nodes: the invariant
-            pullFaceRadiosity(s, face);
+            for (int f : faces) {
+                setFaceEmission(s, f, lights);  // new source nodes: the invariant
+                pullFaceRadiosity(s, f);
+            }
         }
         s.receiverSplits = true;
     }

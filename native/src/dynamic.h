@@ -34,13 +34,14 @@ void updateEmittedPower(SolverState& s);
 // exact whatever its emission). Returns the number of elements created.
 int refineForLight(SolverState& s, const LightRecord& light);
 
-// Incremental solve after emission changed on `face`: Jacobi sweeps from the
+// Incremental solve after emission changed on `faces`: Jacobi sweeps from the
 // current radiosities (the delta propagates through the existing links).
 // With refineSources, links from the sources flagged by refineForLight
 // refine first by the BF oracle (AR: only the source side, unless
 // refineReceivers). Clears s.refineSource.
-void incrementalSolve(SolverState& s, tbb::task_arena& arena, int face, bool refineSources,
-                      bool refineReceivers, const std::vector<LightRecord>& lights);
+void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<int>& faces,
+                      bool refineSources, bool refineReceivers,
+                      const std::vector<LightRecord>& lights);
 
 // Mesh folding (Shaw 1997, "Hierarchical radiosity for dynamic
 // environments"): an empty journal for AR light `light` on the current mesh;

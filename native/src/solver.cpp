@@ -312,11 +312,14 @@ std::vector<LightInfo> Solver::lights() const {
     return out;
 }
 
-// Applies impl_->lights (already changed) to the solution by `method` for a
-// light added, removed or changed on face `face`; `light` is the light added
-// or changed (AR refines its source quadtree first), null for a removal.
-void Solver::applyLightUpdate(int face, const LightRecord* light, UpdateMethod method,
-                              LightChange change) {
+// Applies impl_->lights (already changed) to the solution by `method`: the
+// lights on `faces` changed; `refined` are the lights added or changed (AR
+// refines their quadtrees first); `removed` says whether a light went (its
+// AR refinement may fold); `foldable` is the id of the one light added, when
+// that is the whole edit (its refinement can be folded later), else -1.
+void Solver::applyLightUpdate(const std::vector<int>& faces,
+                              const std::vector<const LightRecord*>& refined, UpdateMethod method,
+                              bool removed, int foldable) {
     const auto start = Clock::now();
     const std::int64_t elementsBefore =
         impl_->state ? static_cast<std::int64_t>(impl_->state->elements.size()) : 0;
@@ -330,9 +333,8 @@ void Solver::applyLightUpdate(int face, const LightRecord* light, UpdateMethod m
     } else {
         SolverState& st = *impl_->state;
         tbb::task_arena& arena = impl_->workers(st.stats.threads > 0 ? st.stats.threads : 1);
-        const size_t elementsAtStart = st.elements.size();
         bool folded = false;
-        if (change == LightChange::kRemove && impl_->foldOnRemove) {
+        if (removed && impl_->foldOnRemove) {
             // The latest AR lights first, while they are gone.
             while (!impl_->journals.empty() && !impl_->hasLight(impl_->journals.back().light)) {
                 foldJournal(st, impl_->journals.back(), impl_->lights);
@@ -340,20 +342,21 @@ void Solver::applyLightUpdate(int face, const LightRecord* light, UpdateMethod m
                 folded = true;
             }
         }
-        const bool ar = method == UpdateMethod::kAR && change != LightChange::kRemove;
+        const size_t elementsAtStart = st.elements.size();
+        const bool ar = method == UpdateMethod::kAR && !refined.empty();
         ArJournal journal;
         if (ar) {
-            journal = beginJournal(st, light->id);
+            journal = beginJournal(st, foldable);
             st.journal = &journal;
-            refineForLight(st, *light);
+            for (const LightRecord* l : refined) refineForLight(st, *l);
         }
-        setFaceEmission(st, face, impl_->lights);
-        incrementalSolve(st, arena, face, ar, impl_->refineReceivers, impl_->lights);
+        for (int f : faces) setFaceEmission(st, f, impl_->lights);
+        incrementalSolve(st, arena, faces, ar, impl_->refineReceivers, impl_->lights);
         st.journal = nullptr;
         if (ar && (st.elements.size() > elementsAtStart || journal.changed())) {
-            // An added light's refinement can be folded later; a change's
+            // One added light's refinement can be folded later; any other
             // refinement cannot, and it pins what came before it.
-            if (change == LightChange::kAdd && impl_->foldOnRemove) {
+            if (foldable >= 0 && impl_->foldOnRemove) {
                 impl_->journals.push_back(std::move(journal));
             } else {
                 impl_->journals.clear();
@@ -381,88 +384,175 @@ void Solver::applyLightUpdate(int face, const LightRecord* light, UpdateMethod m
     s.linksAdded = s.links - linksBefore;
 }
 
+LightRecord Solver::makeLight(const NewLight& nl, int id, const std::string& what) const {
+    const Scene& scene = impl_->scene;
+    const int face = nl.face;
+    LightRecord l;
+    l.id = id;
+    l.face = face;
+    l.emission = nl.emission;
+    if (nl.mask.empty() && nl.maskHeight == 0) {
+        Vec3 point, normal;
+        double size;
+        facePlane(scene, face, point, normal, size);
+        if (!normal.allFinite() || size == 0) {
+            throw InvalidInput(what + ": face " + std::to_string(face) + " has zero area");
+        }
+        for (size_t k = 0; k < nl.polygon.size(); ++k) {
+            if (!nl.polygon[k].allFinite()) {
+                throw InvalidInput(what + ": polygon point " + std::to_string(k) +
+                                   " is not finite");
+            }
+            const double off = std::abs((nl.polygon[k] - point).dot(normal));
+            if (off > 1e-3 * size) {
+                throw InvalidInput(what + ": polygon point " + std::to_string(k) + " is " +
+                                   std::to_string(off) + " off the plane of face " +
+                                   std::to_string(face));
+            }
+        }
+        l.kind = "polygon";
+        l.polygon = nl.polygon;
+        l.region = makePolygonRegion(nl.polygon, point, normal);  // throws for bad shapes
+    } else {
+        if (static_cast<int>(nl.uvs.size()) != scene.faceSize(face)) {
+            throw InvalidInput(what + ": " + std::to_string(nl.uvs.size()) + " uvs for face " +
+                               std::to_string(face) + " with " +
+                               std::to_string(scene.faceSize(face)) + " corners");
+        }
+        std::vector<Vec3> corners;
+        for (int k = 0; k < scene.faceSize(face); ++k) {
+            corners.push_back(scene.vertex(scene.faceVertex(face, k)));
+        }
+        l.kind = "mask";
+        l.region = makeMaskRegion(nl.mask, nl.maskHeight, nl.maskWidth, corners,
+                                  nl.uvs);  // throws for bad masks
+    }
+    checkOverlap(l, what);
+    return l;
+}
+
 int Solver::addLight(int face, const std::vector<Vec3>& polygon, const Rgb& emission,
                      UpdateMethod method) {
-    checkLightCall(face, emission, method, "add_light");
-    const Scene& scene = impl_->scene;
-    Vec3 point, normal;
-    double size;
-    facePlane(scene, face, point, normal, size);
-    if (!normal.allFinite() || size == 0) {
-        throw InvalidInput("add_light: face " + std::to_string(face) + " has zero area");
-    }
-    for (size_t k = 0; k < polygon.size(); ++k) {
-        if (!polygon[k].allFinite()) {
-            throw InvalidInput("add_light: polygon point " + std::to_string(k) + " is not finite");
-        }
-        const double off = std::abs((polygon[k] - point).dot(normal));
-        if (off > 1e-3 * size) {
-            throw InvalidInput("add_light: polygon point " + std::to_string(k) + " is " +
-                               std::to_string(off) + " off the plane of face " +
-                               std::to_string(face));
-        }
-    }
-    LightRecord l;
-    l.id = impl_->nextLightId;
-    l.face = face;
-    l.kind = "polygon";
-    l.polygon = polygon;
-    l.region = makePolygonRegion(polygon, point, normal);  // throws for bad shapes
-    l.emission = emission;
-    return commitLight(l, method);
+    LightEdits e;
+    e.add.push_back({face, polygon, {}, 0, 0, {}, emission});
+    return editLightsAs(e, method, "add_light").front();
 }
 
 int Solver::addMaskLight(int face, const std::vector<float>& mask, int height, int width,
                          const std::vector<Vec2>& uvs, const Rgb& emission, UpdateMethod method) {
-    checkLightCall(face, emission, method, "add_mask_light");
-    const Scene& scene = impl_->scene;
-    if (static_cast<int>(uvs.size()) != scene.faceSize(face)) {
-        throw InvalidInput("add_mask_light: " + std::to_string(uvs.size()) + " uvs for face " +
-                           std::to_string(face) + " with " + std::to_string(scene.faceSize(face)) +
-                           " corners");
+    LightEdits e;
+    e.add.push_back({face, {}, mask, height, width, uvs, emission});
+    return editLightsAs(e, method, "add_mask_light").front();
+}
+
+void Solver::removeLight(int light, UpdateMethod method) {
+    LightEdits e;
+    e.remove.push_back(light);
+    editLightsAs(e, method, "remove_light");
+}
+
+void Solver::setLightEmission(int light, const Rgb& emission, UpdateMethod method) {
+    LightEdits e;
+    e.setEmission.push_back({light, emission});
+    editLightsAs(e, method, "set_light_emission");
+}
+
+std::vector<int> Solver::editLights(const LightEdits& edits, UpdateMethod method) {
+    return editLightsAs(edits, method, "edit_lights");
+}
+
+std::vector<int> Solver::editLightsAs(const LightEdits& edits, UpdateMethod method,
+                                      const std::string& call) {
+    const bool single = edits.add.size() + edits.remove.size() + edits.setEmission.size() == 1;
+    auto item = [&](const char* list, size_t k) {
+        return single ? call : call + ": " + list + "[" + std::to_string(k) + "]";
+    };
+    // Everything is checked before anything changes.
+    std::vector<LightRecord> added;
+    for (size_t k = 0; k < edits.add.size(); ++k) {
+        const NewLight& nl = edits.add[k];
+        checkLightCall(nl.face, nl.emission, method, item("add", k));
+        added.push_back(makeLight(nl, impl_->nextLightId + static_cast<int>(k), item("add", k)));
     }
-    std::vector<Vec3> corners;
-    for (int k = 0; k < scene.faceSize(face); ++k) {
-        corners.push_back(scene.vertex(scene.faceVertex(face, k)));
+    std::vector<int> removeAt;
+    for (size_t k = 0; k < edits.remove.size(); ++k) {
+        const int i = findLight(edits.remove[k]);
+        checkLightCall(impl_->lights[i].face, Rgb::Zero(), method, item("remove", k));
+        if (std::find(removeAt.begin(), removeAt.end(), i) != removeAt.end()) {
+            throw InvalidInput(item("remove", k) + ": light " + std::to_string(edits.remove[k]) +
+                               " is removed twice");
+        }
+        removeAt.push_back(i);
     }
-    LightRecord l;
-    l.id = impl_->nextLightId;
-    l.face = face;
-    l.kind = "mask";
-    l.region = makeMaskRegion(mask, height, width, corners, uvs);  // throws for bad masks
-    l.emission = emission;
-    return commitLight(l, method);
+    std::vector<int> changeAt;
+    for (size_t k = 0; k < edits.setEmission.size(); ++k) {
+        const int i = findLight(edits.setEmission[k].first);
+        checkLightCall(impl_->lights[i].face, edits.setEmission[k].second, method,
+                       item("set_emission", k));
+        if (std::find(removeAt.begin(), removeAt.end(), i) != removeAt.end() ||
+            std::find(changeAt.begin(), changeAt.end(), i) != changeAt.end()) {
+            throw InvalidInput(item("set_emission", k) + ": light " +
+                               std::to_string(edits.setEmission[k].first) +
+                               " is also removed or changed in this call");
+        }
+        changeAt.push_back(i);
+    }
+
+    // Commit: the light list first, then one update for all of it.
+    std::vector<int> faces;
+    std::vector<int> changedIds;
+    for (size_t k = 0; k < changeAt.size(); ++k) {
+        LightRecord& l = impl_->lights[changeAt[k]];
+        l.emission = edits.setEmission[k].second;
+        faces.push_back(l.face);
+        changedIds.push_back(l.id);
+    }
+    std::sort(removeAt.begin(), removeAt.end());
+    for (auto it = removeAt.rbegin(); it != removeAt.rend(); ++it) {
+        faces.push_back(impl_->lights[*it].face);
+        impl_->lights.erase(impl_->lights.begin() + *it);
+    }
+    std::vector<int> ids;
+    for (LightRecord& l : added) {
+        faces.push_back(l.face);
+        ids.push_back(l.id);
+        impl_->lights.push_back(std::move(l));
+    }
+    impl_->nextLightId += static_cast<int>(ids.size());
+    std::sort(faces.begin(), faces.end());
+    faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
+    std::vector<const LightRecord*> refined;
+    for (const LightRecord& l : impl_->lights) {
+        const bool isNew = std::find(ids.begin(), ids.end(), l.id) != ids.end();
+        const bool isChanged =
+            std::find(changedIds.begin(), changedIds.end(), l.id) != changedIds.end();
+        if (isNew || isChanged) refined.push_back(&l);
+    }
+    const int foldable = single && ids.size() == 1 ? ids.front() : -1;
+    applyLightUpdate(faces, refined, method, !removeAt.empty(), foldable);
+    return ids;
 }
 
 void Solver::checkLightCall(int face, const Rgb& emission, UpdateMethod method,
-                            const char* what) const {
+                            const std::string& what) const {
     if (!impl_->state && method != UpdateMethod::kNaive) {
-        throw std::logic_error(std::string("hirad: ") + what +
-                               ": call solve() first (or use method 'naive')");
+        throw std::logic_error("hirad: " + what + ": call solve() first (or use method 'naive')");
     }
     if (face < 0 || face >= impl_->scene.numFaces()) {
-        throw InvalidInput(std::string(what) + ": face " + std::to_string(face) + " outside [0, " +
+        throw InvalidInput(what + ": face " + std::to_string(face) + " outside [0, " +
                            std::to_string(impl_->scene.numFaces()) + ")");
     }
     checkEmission(emission, what);
 }
 
-int Solver::commitLight(const LightRecord& l, UpdateMethod method) {
-    checkOverlap(l);  // the last check: after it the solver changes
-    impl_->lights.push_back(l);
-    ++impl_->nextLightId;
-    applyLightUpdate(l.face, &impl_->lights.back(), method, LightChange::kAdd);
-    return l.id;
-}
-
-void Solver::checkOverlap(const LightRecord& l) const {
+void Solver::checkOverlap(const LightRecord& l, const std::string& what) const {
     // Polygon off its face: no part of the face is covered.
     std::vector<RootPatch> roots;
     facePatches(impl_->scene, l.face, roots);
     double covered = 0;
     for (const RootPatch& r : roots) covered += l.region->coverage(r.corners, r.numCorners);
     if (!(covered > 0)) {
-        throw InvalidInput("add_light: the " + l.kind + " covers nothing of face " +
+        throw InvalidInput(what + ": the " + l.kind + " covers nothing of face " +
                            std::to_string(l.face));
     }
 }
@@ -472,21 +562,6 @@ int Solver::findLight(int light) const {
         if (impl_->lights[i].id == light) return static_cast<int>(i);
     }
     throw InvalidInput("light " + std::to_string(light) + " does not exist");
-}
-
-void Solver::removeLight(int light, UpdateMethod method) {
-    const int i = findLight(light);
-    checkLightCall(impl_->lights[i].face, Rgb::Zero(), method, "remove_light");
-    const int face = impl_->lights[i].face;
-    impl_->lights.erase(impl_->lights.begin() + i);
-    applyLightUpdate(face, nullptr, method, LightChange::kRemove);
-}
-
-void Solver::setLightEmission(int light, const Rgb& emission, UpdateMethod method) {
-    const int i = findLight(light);
-    checkLightCall(impl_->lights[i].face, emission, method, "set_light_emission");
-    impl_->lights[i].emission = emission;
-    applyLightUpdate(impl_->lights[i].face, &impl_->lights[i], method, LightChange::kChange);
 }
 
 std::vector<Rgb> Solver::radiosityAt(const std::vector<int>& faces,

@@ -311,3 +311,71 @@ def test_ar_change_pins_the_refinement_before_it():
     assert s.stats()["links_added"] > 0  # the brighter light refined further
     s.remove_light(a, method="ar")
     assert mesh_size(s) == changed
+
+
+def test_edit_lights_batch_equals_one_by_one():
+    # One FE update for two adds equals two FE updates (no mesh change: linear), and one
+    # naive batch is the same full solve as the last of two naive adds.
+    scene, face = cornell()
+    adds = [dict(face=face["back_wall"], polygon=BACK_QUAD, emission=LIGHT),
+            dict(face=face["right_wall"], polygon=SIDE_PENTAGON, emission=LIGHT)]
+    for method, bound in (("fe", 1e-3), ("naive", 0.0)):
+        batch = solved(scene) if method == "fe" else _hirad.Solver(scene, **SETTINGS)
+        ids = batch.edit_lights(add=adds, method=method)
+        single = solved(scene) if method == "fe" else _hirad.Solver(scene, **SETTINGS)
+        for a in adds:
+            single.add_light(a["face"], a["polygon"], a["emission"], method=method)
+        assert [l["id"] for l in batch.lights()] == ids == [0, 1]
+        err = face_error(batch.face_radiosity(), single.face_radiosity(), face_areas(batch, scene))
+        print(method, "batch vs one by one", err)
+        assert err <= bound
+
+
+def test_edit_lights_mixed_edits_and_ar():
+    scene, face = cornell()
+    s = solved(scene)
+    a = s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="fe")
+    mask = np.ones((4, 4))
+    uvs = np.array([[0.0, 0], [1, 0], [1, 1], [0, 1]])
+    ids = s.edit_lights(add=[dict(face=face["right_wall"], polygon=SIDE_PENTAGON, emission=LIGHT),
+                             dict(face=face["floor"], mask=mask, uvs=uvs, emission=[1, 1, 1])],
+                        set_emission=[(a, 2 * LIGHT)], method="ar")
+    assert [l["kind"] for l in s.lights()] == ["polygon", "polygon", "mask"]
+    assert s.stats()["elements_added"] > 0  # AR refined for the pentagon
+    naive = _hirad.Solver(scene, **SETTINGS)
+    naive.edit_lights(add=[dict(face=face["back_wall"], polygon=BACK_QUAD, emission=2 * LIGHT),
+                           dict(face=face["right_wall"], polygon=SIDE_PENTAGON, emission=LIGHT),
+                           dict(face=face["floor"], mask=mask, uvs=uvs, emission=[1, 1, 1])],
+                      method="naive")
+    err = face_error(s.face_radiosity(), naive.face_radiosity(), face_areas(naive, scene))
+    print("mixed AR batch vs naive", err)
+    # Measured 3.6% (the same edits one call at a time by AR: 3.3%; by FE: 5.5%). A whole
+    # emitting floor changes the light's distribution most, where AR's transport correction,
+    # the base lighting's, is stalest.
+    assert err < 0.04
+    s.edit_lights(remove=ids + [a], method="fe")
+    assert s.lights() == []
+
+
+def test_edit_lights_is_all_or_nothing():
+    scene, face = cornell()
+    s = solved(scene)
+    a = s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="fe")
+    before, lights = s.face_radiosity(), s.lights()
+    off_face = SIDE_PENTAGON + np.array([0, 0, 2000.0])  # on the plane, beyond the wall
+    bad = [
+        (dict(add=[dict(face=face["right_wall"], polygon=SIDE_PENTAGON, emission=LIGHT),
+                   dict(face=face["right_wall"], polygon=off_face, emission=LIGHT)]),
+         r"add\[1\].*covers nothing"),
+        (dict(remove=[a, a]), r"removed twice"),
+        (dict(remove=[a], set_emission=[(a, LIGHT)]), r"also removed"),
+        (dict(remove=[99]), r"light 99 does not exist"),
+        (dict(add=[dict(face=face["floor"], emission=LIGHT)]), r"polygon.*or.*mask"),
+        (dict(add=[dict(face=face["floor"], mask=np.full((2, 2), 2.0), uvs=np.zeros((4, 2)),
+                        emission=LIGHT)]), r"add\[0\]: mask value 2"),
+    ]
+    for kwargs, message in bad:
+        with pytest.raises(ValueError, match=message):
+            s.edit_lights(method="fe", **kwargs)
+        np.testing.assert_array_equal(s.face_radiosity(), before)
+        assert len(s.lights()) == len(lights)

@@ -5,6 +5,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "hirad/regions.h"
@@ -139,6 +140,26 @@ class Solver {
     void setLightEmission(int light, const Rgb& emission, UpdateMethod method);
     std::vector<LightInfo> lights() const;
 
+    // Many edits, one update: every item is checked first (any error throws
+    // and changes nothing), then the lights change and the solution is
+    // updated once by `method` (one naive solve, or one incremental solve
+    // over all the faces touched). Returns the ids of the added lights, in
+    // order. Lights added this way are not folded on removal.
+    struct NewLight {
+        int face = 0;
+        std::vector<Vec3> polygon;  // a polygon light, or (when maskHeight > 0) ...
+        std::vector<float> mask;    // ... a mask light: maskHeight x maskWidth values
+        int maskHeight = 0, maskWidth = 0;
+        std::vector<Vec2> uvs;
+        Rgb emission = Rgb::Zero();
+    };
+    struct LightEdits {
+        std::vector<NewLight> add;
+        std::vector<int> remove;
+        std::vector<std::pair<int, Rgb>> setEmission;
+    };
+    std::vector<int> editLights(const LightEdits& edits, UpdateMethod method);
+
     // AR option: the new light's links may also refine their receivers
     // (sharper new shadows, at a cost). Off by default, as in the paper.
     void setRefineReceivers(bool on);
@@ -160,12 +181,15 @@ class Solver {
   private:
     struct Impl;
     std::unique_ptr<Impl> impl_;
-    enum class LightChange { kAdd, kRemove, kChange };
-    void applyLightUpdate(int face, const struct LightRecord* light, UpdateMethod method,
-                          LightChange change);
-    void checkOverlap(const struct LightRecord& light) const;
-    void checkLightCall(int face, const Rgb& emission, UpdateMethod method, const char* what) const;
-    int commitLight(const struct LightRecord& light, UpdateMethod method);
+    void applyLightUpdate(const std::vector<int>& faces,
+                          const std::vector<const struct LightRecord*>& refined,
+                          UpdateMethod method, bool removed, int foldable);
+    struct LightRecord makeLight(const NewLight& light, int id, const std::string& what) const;
+    std::vector<int> editLightsAs(const LightEdits& edits, UpdateMethod method,
+                                  const std::string& call);
+    void checkOverlap(const struct LightRecord& light, const std::string& what) const;
+    void checkLightCall(int face, const Rgb& emission, UpdateMethod method,
+                        const std::string& what) const;
     int findLight(int light) const;
 };
 
