@@ -106,6 +106,17 @@ void setFaceEmission(SolverState& s, int face, const std::vector<LightRecord>& l
     updateEmittedPower(s);
 }
 
+namespace {
+
+void flagSubtree(SolverState& s, int e, std::uint8_t flag) {
+    s.refineSource[e] = std::max(s.refineSource[e], flag);
+    const Element& el = s.elements[e];
+    if (el.leaf()) return;
+    for (int c = el.firstChild; c < el.firstChild + 4; ++c) flagSubtree(s, c, flag);
+}
+
+}  // namespace
+
 int refineForLight(SolverState& s, const LightRecord& light) {
     // Intersection(R, Q), seed paper Fig. 5, creating the nodes HR had not.
     const int before = static_cast<int>(s.elements.size());
@@ -119,13 +130,20 @@ int refineForLight(SolverState& s, const LightRecord& light) {
         const int q = stack.back();
         stack.pop_back();
         const Overlap o = light.region->classify(s.elements[q].corners, s.elements[q].numCorners);
-        if (o != Overlap::kPartial) continue;  // Disjoint: leave; Contained: Q takes E
+        if (o == Overlap::kDisjoint) continue;
+        if (o == Overlap::kContained) {
+            // Q takes E. Its links may still refine their receivers (when
+            // allowed): its light is new to them. Its own source side is
+            // exact, uniform emission over an exact form factor.
+            flagSubtree(s, q, kRefineReceiverOnly);
+            continue;
+        }
         s.refineSource.resize(s.elements.size(), 0);
-        s.refineSource[q] = 1;
+        s.refineSource[q] = kRefineBoth;
         if (s.elements[q].leaf()) {
             if (s.elements[q].area < 4 * s.minArea) continue;  // finest: fractional
             subdivide(s.elements, q);
-            s.refineSource.resize(s.elements.size(), 1);
+            s.refineSource.resize(s.elements.size(), kRefineBoth);
         }
         const int c0 = s.elements[q].firstChild;
         for (int c = c0; c < c0 + 4; ++c) stack.push_back(c);

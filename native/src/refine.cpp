@@ -299,11 +299,17 @@ void decideReceiver(const SolverState& st, int ri, std::vector<std::uint8_t>& ac
     std::vector<LinkError> errs(ls.size());
     double shadowSum = 0;
     for (size_t k = 0; k < ls.size(); ++k) {
-        if (!st.refineSource.empty() && !st.refineSource[ls[k].source]) {
+        const std::uint8_t flag =
+            st.refineSource.empty() ? kRefineBoth : st.refineSource[ls[k].source];
+        if (flag == kRefineNone || (flag == kRefineReceiverOnly && !st.receiverSplits)) {
             errs[k] = LinkError{0.0, kKeep, 0.0};
             continue;
         }
         errs[k] = linkError(st, r, ls[k]);
+        if (flag == kRefineReceiverOnly && errs[k].action != kSplitReceiver) {
+            errs[k] = LinkError{0.0, kKeep, 0.0};
+            continue;
+        }
         if (!st.receiverSplits && errs[k].action == kSplitReceiver) {
             // AR keeps the other patches' quadtrees as they are (paper §3.1).
             errs[k].action = canSplit(st, st.elements[ls[k].source]) ? kSplitSource : kKeep;

@@ -34,6 +34,11 @@ struct LightRecord {
     Rgb emission = Rgb::Zero();
 };
 
+// Values of SolverState::refineSource.
+constexpr std::uint8_t kRefineNone = 0;
+constexpr std::uint8_t kRefineReceiverOnly = 1;  // links may split their receivers only
+constexpr std::uint8_t kRefineBoth = 2;
+
 // AR's undo record (mesh folding, after Shaw 1997): what the refinement for
 // one AR light changed, so that removing the light puts the mesh back as it
 // was. Elements are only ever appended, so the old mesh is a prefix; the
@@ -69,7 +74,7 @@ struct SolverState {
     // Refinement restrictions for AR updates: when not empty, only links
     // whose source is flagged here refine (children of a flagged element are
     // flagged when it splits); receivers split only if allowed.
-    std::vector<std::uint8_t> refineSource;
+    std::vector<std::uint8_t> refineSource;  // kRefineNone, kRefineReceiverOnly, kRefineBoth
     bool receiverSplits = true;
     // When set, refinement records the old link lists it replaces here.
     ArJournal* journal = nullptr;
