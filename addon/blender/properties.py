@@ -89,6 +89,20 @@ class HiRadObjectProperties(bpy.types.PropertyGroup):
         description="A window or door opening (used by a later feature)",
         default=False,
     )
+    lightmap_resolution: IntProperty(
+        name="Lightmap Resolution",
+        description="Texels per side of this object's lightmap; 0 = from the scene's texel "
+        "density",
+        default=0,
+        min=0,
+        max=16384,
+    )
+    lightmap_uv_map: StringProperty(
+        name="Lightmap UV Map",
+        description="UV map this object's lightmap uses (never changed by HiRad); empty = the "
+        "scene's choice, or hirad_lightmap, made with Lightmap Pack if absent",
+        default="",
+    )
     # The material slots as they were before the preview (restored exactly on toggle-off).
     preview_active: BoolProperty(name="Preview Active", default=False, options={"HIDDEN"})
     preview_added_slot: BoolProperty(name="Preview Added Slot", default=False,
@@ -143,16 +157,29 @@ class HiRadSceneProperties(bpy.types.PropertyGroup):
     seed: IntProperty(name="Seed", default=1, min=0, description="Seed of the visibility jitter")
     update_method: EnumProperty(name="Update Method", items=METHOD_ITEMS, default="AR",
                                 description="How light changes reach the solution")
+    paint_on_solve: BoolProperty(name="Painted Lights on Solve", default=True,
+                                 description="Right after HiRad Solve, add the painted lights "
+                                 "(paint, masks, stencils) by the update method (naive when "
+                                 "nothing else emits); off leaves the base lighting only")
     lightmap_resolution: IntProperty(name="Lightmap Resolution", default=256, min=8,
-                                     max=16384, description="Default texels per side")
+                                     max=16384, description="Texels per side of objects "
+                                     "whose own resolution is 0, when the texel density is 0")
+    lightmap_texel_density: FloatProperty(name="Texel Density", default=0.0, min=0.0,
+                                          soft_max=1024.0, description="Texels per scene "
+                                          "unit of length for objects whose own resolution "
+                                          "is 0 (a power-of-two square side); 0 = they use "
+                                          "the Lightmap Resolution")
     lightmap_margin: IntProperty(name="Margin", default=4, min=0, max=64,
                                  description="Seam dilation in texels")
     lightmap_uv_map: StringProperty(name="UV Map", default="",
                                     description="UV map for lightmaps; empty means "
                                     "hirad_lightmap (made with Lightmap Pack if absent)")
-    lightmap_output_dir: StringProperty(name="Output", default="//hirad_lightmaps",
+    lightmap_output_dir: StringProperty(name="Output", default="//hirad/",
                                         subtype="DIR_PATH",
                                         description="Folder for the lightmap images")
+    lightmap_save_exr: BoolProperty(name="Save EXR", default=True,
+                                    description="Save each lightmap as OpenEXR (float32) "
+                                    "<object>.exr, which the image then reads")
     lightmap_save_png: BoolProperty(name="Save PNG", default=False,
                                     description="Also save an 8-bit PNG with the exposure")
     lightmap_exposure: FloatProperty(name="Exposure", default=0.0, soft_min=-10.0,

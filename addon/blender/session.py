@@ -7,7 +7,10 @@ holds a bpy reference: undo and file loads invalidate those, names survive.
 
 Hook points for the incremental lights (a later part of issue 4): `record_last_update()`
 (or `record_update(method, seconds)`) after an update, and `EMITTER_HOOKS`, callables `(context) -> bool` that say
-whether painted lights exist, so a scene lit only by paint is not refused as "no emitters".
+whether painted lights exist, so a scene lit only by paint is not refused as "no emitters";
+`COMMIT_HOOKS`, callables `(result)` run after a solve is committed (ops_lights puts the
+painted lights on the new solver there); `Session.light_sync`, the painted lights' LightSync,
+reset by every commit.
 """
 
 import dataclasses
@@ -21,6 +24,9 @@ from ..core.settings import SolverSettings, UpdateMethod
 
 # Callables (context) -> bool: True when lights outside the exported arrays exist.
 EMITTER_HOOKS: List[Callable] = []
+# Callables (result) -> None, run after a solve is committed (ops_lights puts the painted
+# lights on the new solver there).
+COMMIT_HOOKS: List[Callable] = []
 
 
 class SessionError(RuntimeError):
@@ -104,17 +110,22 @@ class Session:
         self.update_seconds: Dict[UpdateMethod, float] = {}
         self.maybe_stale = False
         self.job: Optional[SolveJob] = None  # a solve running in the UI
+        self.light_sync = None  # ops_lights' LightSync of the painted lights on this solver
 
     def clear(self) -> None:
         self.result = None
         self.update_seconds.clear()
         self.maybe_stale = False
+        self.light_sync = None
 
     def commit(self, result: SolveResult) -> None:
         """Makes `result` the current solution (a cancelled solve never gets here)."""
         self.result = result
         self.update_seconds.clear()
         self.maybe_stale = False
+        self.light_sync = None
+        for hook in COMMIT_HOOKS:
+            hook(result)
 
     def record_update(self, method: UpdateMethod, seconds: float) -> None:
         """Hook for update_lights: remembers the last time of each method."""

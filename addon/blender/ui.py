@@ -3,7 +3,7 @@
 import bpy
 
 from ..core.settings import UpdateMethod
-from . import operators, session
+from . import operators, ops_lights, session
 
 
 class HiRadPanel:
@@ -72,7 +72,7 @@ class VIEW3D_PT_hirad_settings(HiRadPanel, bpy.types.Panel):
 
 
 class VIEW3D_PT_hirad_lightmaps(HiRadPanel, bpy.types.Panel):
-    bl_label = "Lightmap Defaults"
+    bl_label = "Lightmaps"
     bl_parent_id = "VIEW3D_PT_hirad"
     bl_options = {"DEFAULT_CLOSED"}
 
@@ -80,12 +80,21 @@ class VIEW3D_PT_hirad_lightmaps(HiRadPanel, bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         props = context.scene.hirad
-        for name in ("lightmap_resolution", "lightmap_margin", "lightmap_uv_map",
-                     "lightmap_output_dir", "lightmap_save_png"):
+        for name in ("lightmap_resolution", "lightmap_texel_density", "lightmap_margin",
+                     "lightmap_uv_map", "lightmap_output_dir", "lightmap_save_exr",
+                     "lightmap_save_png"):
             layout.prop(props, name)
         row = layout.row()
         row.enabled = props.lightmap_save_png
         row.prop(props, "lightmap_exposure")
+        obj = context.active_object
+        if obj is not None and obj.type == "MESH":
+            box = layout.box()
+            box.label(text=obj.name, icon="OBJECT_DATA")
+            box.prop(obj.hirad, "lightmap_resolution", text="Resolution")
+            box.prop_search(obj.hirad, "lightmap_uv_map", obj.data, "uv_layers", text="UV Map")
+        if operators.is_registered("hirad.bake_lightmaps"):
+            layout.operator("hirad.bake_lightmaps", icon="TEXTURE")
 
 
 class VIEW3D_PT_hirad_stats(HiRadPanel, bpy.types.Panel):
@@ -110,6 +119,16 @@ class VIEW3D_PT_hirad_stats(HiRadPanel, bpy.types.Panel):
         for label, value in rows:
             grid.label(text=label)
             grid.label(text=value)
+
+
+class VIEW3D_PT_hirad_paint(HiRadPanel, bpy.types.Panel):
+    """Painted lights: the hirad_emit attribute, the live mode, the last update times."""
+
+    bl_label = "Paint Lights"
+    bl_parent_id = "VIEW3D_PT_hirad"
+
+    def draw(self, context):
+        ops_lights.draw_paint_panel(self.layout, context)
 
 
 class VIEW3D_PT_hirad_object(HiRadPanel, bpy.types.Panel):
@@ -141,7 +160,7 @@ class VIEW3D_PT_hirad_object(HiRadPanel, bpy.types.Panel):
 
 
 CLASSES = (VIEW3D_PT_hirad, VIEW3D_PT_hirad_settings, VIEW3D_PT_hirad_lightmaps,
-           VIEW3D_PT_hirad_stats, VIEW3D_PT_hirad_object)
+           VIEW3D_PT_hirad_stats, VIEW3D_PT_hirad_paint, VIEW3D_PT_hirad_object)
 
 
 def register():

@@ -130,3 +130,126 @@ def furnace_room(rho=0.5, emission=1.0, size=(2.0, 3.0, 4.0), subdivide=0):
     material = principled_material("Furnace", (rho, rho, rho), (1.0, 1.0, 1.0), emission)
     return box_room("Room", size, {side: material for side in SIDES.values()},
                     subdivide=subdivide)
+
+
+# --- painted lights (tests/blender/test_update_lights.py, test_lights_*.py) -------------------
+
+
+def add_paint(obj, domain="CORNER", data_type="FLOAT_COLOR", name="hirad_emit"):
+    """The paint color attribute on obj's mesh, all black (alpha 1); returns it."""
+    attribute = obj.data.color_attributes.new(name, data_type, domain)
+    attribute.data.foreach_set("color", np.tile([0.0, 0.0, 0.0, 1.0], len(attribute.data)))
+    return attribute
+
+
+def polygons_where(obj, axis, value, tol=1e-6):
+    """Indices of obj's polygons whose centre has local coordinate `axis` (0, 1, 2) equal to
+    `value` (e.g. box_room's x- wall: axis 0, value 0)."""
+    mesh = obj.data
+    centers = np.empty(len(mesh.polygons) * 3, np.float32)
+    mesh.polygons.foreach_get("center", centers)
+    return np.flatnonzero(np.abs(centers.reshape(-1, 3)[:, axis] - value) <= tol)
+
+
+def paint_polygon(obj, polygon, colors, name="hirad_emit"):
+    """Sets the CORNER paint of one polygon: colors (3,) for all its corners or (n, 3), one per
+    corner in loop order. Other loops keep their values."""
+    mesh = obj.data
+    attribute = mesh.color_attributes[name]
+    values = color_attribute_values(mesh, name)
+    loops = list(mesh.polygons[int(polygon)].loop_indices)
+    values[loops, :3] = np.broadcast_to(np.asarray(colors, np.float32), (len(loops), 3))
+    attribute.data.foreach_set("color", values.ravel())
+    mesh.update()
+
+
+def loop_positions(obj):
+    """(L, 3) local position of every loop's vertex."""
+    mesh = obj.data
+    co = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", co)
+    vertex = np.empty(len(mesh.loops), np.int32)
+    mesh.loops.foreach_get("vertex_index", vertex)
+    return co.reshape(-1, 3)[vertex]
+
+
+def planar_uv_map(obj, name, axes, extent, polygons=None, elsewhere=(2.0, 0.0)):
+    """A UV map `name`: u, v = the loops' local coordinates along axes[0], axes[1] divided by
+    extent[0], extent[1] (so a box_room wall maps onto [0, 1]^2). If `polygons` is given, the
+    loops of every other polygon are shifted by `elsewhere` (off the image: clamped to its
+    border texels)."""
+    mesh = obj.data
+    layer = mesh.uv_layers.new(name=name)
+    p = loop_positions(obj)
+    uv = np.stack([p[:, axes[0]] / extent[0], p[:, axes[1]] / extent[1]], axis=1)
+    if polygons is not None:
+        keep = np.zeros(len(mesh.loops), bool)
+        for polygon in polygons:
+            keep[list(mesh.polygons[int(polygon)].loop_indices)] = True
+        uv[~keep] += elsewhere
+    layer.data.foreach_set("uv", uv.astype(np.float32).ravel())
+    return layer
+
+
+def image_from_rgb(name, rgb, float_buffer=True):
+    """An image of (H, W, 3) pixels, row 0 at the bottom (image.pixels order). A byte image
+    (float_buffer False, sRGB) gets the values as given: encode them first for linear ones."""
+    rgb = np.asarray(rgb, np.float32)
+    height, width = rgb.shape[:2]
+    image = bpy.data.images.new(name, width, height, alpha=False, float_buffer=float_buffer)
+    rgba = np.ones((height, width, 4), np.float32)
+    rgba[..., :3] = rgb
+    image.pixels.foreach_set(rgba.ravel())
+    return image
+
+
+def quad_object(name, corners):
+    """A one-quad mesh object from 4 world corners (4, 3) (identity matrix)."""
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata([tuple(map(float, c)) for c in corners], [], [(0, 1, 2, 3)])
+    mesh.update()
+    return link(bpy.data.objects.new(name, mesh))
+
+
+def lamp_room(name="Room", size=(2.0, 3.0, 4.0), subdivide=1, lamp=5.0):
+    """A closed box_room lit by its whole ceiling (Emission `lamp`), coloured diffuse walls:
+    every face sees the lamp, so every face's radiance is > 0."""
+    materials = {"floor": diffuse_material("Floor", (0.6, 0.5, 0.4)),
+                 "ceiling": emission_material("Lamp", (1.0, 1.0, 1.0), lamp),
+                 "x-": diffuse_material("Red", (0.7, 0.1, 0.1)),
+                 "y+": diffuse_material("Green", (0.1, 0.6, 0.2))}
+    return box_room(name, size, materials, subdivide=subdivide)
+
+
+def tilted_panel(name="Panel", location=(1.0, 1.5, 1.5), rotation=(0.6, 0.3, 0.2),
+                 scale=(0.8, 0.5, 1.0), cuts=2):
+    """A grid_plane of cuts x cuts quads with a grey diffuse material, rotated and scaled
+    non-uniformly (its quads stay parallelograms) and placed inside lamp_room."""
+    obj = grid_plane(name, size=1.0, cuts=cuts,
+                     material=diffuse_material(name + "Grey", (0.5, 0.5, 0.5)))
+    obj.location, obj.rotation_euler, obj.scale = location, rotation, scale
+    bpy.context.view_layer.update()
+    return obj
+
+
+def uv_values(mesh, name):
+    """(L, 2) float32 UVs of a mesh's UV map, per loop."""
+    layer = mesh.uv_layers[name]
+    uv = np.empty(len(layer.data) * 2, np.float32)
+    layer.data.foreach_get("uv", uv)
+    return uv.reshape(-1, 2)
+
+
+def image_rgba(image):
+    """(H, W, 4) float32 pixels of an image (row 0 = bottom)."""
+    pixels = np.empty(len(image.pixels), np.float32)
+    image.pixels.foreach_get(pixels)
+    return pixels.reshape(image.size[1], image.size[0], 4)
+
+
+def polygon_object(name, corners):
+    """A one-polygon mesh object from n world corners (n, 3) (identity matrix)."""
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata([tuple(map(float, c)) for c in corners], [], [tuple(range(len(corners)))])
+    mesh.update()
+    return link(bpy.data.objects.new(name, mesh))

@@ -1,0 +1,499 @@
+"""Painted lights, Blender side: bpy -> arrays (`read_paint`) -> the core's desired lights
+(`paint_lights`), for the faces of the solution's exported scene (issue 4, item 3).
+
+Three sources, all read in bulk with `foreach_get`:
+
+- Vertex paint: the color attribute `hirad_emit` (CORNER or POINT domain, FLOAT_COLOR or
+  BYTE_COLOR) of each exported mesh object, times `obj.hirad.emit_strength`
+  -> `core.paint.vertex_paint_lights`. An attribute's `color` reads linear values for both
+  types (Blender 3.4+: BYTE_COLOR stores sRGB bytes and `color` decodes them, `color_srgb`
+  is the raw encoding; checked on 3.4.1, tests/blender/test_lights_paint.py).
+- Texture paint: the image `obj.hirad.emit_mask` over the UV map `obj.hirad.emit_uv_map`
+  (empty = the active UV map), times emit_strength -> `core.paint.texture_paint_lights`. Byte
+  images in the sRGB color space are decoded to linear; float images are linear already.
+- Stencils: visible mesh objects with `obj.hirad.is_stencil`, their evaluated polygons in world
+  space, emission `stencil_color x stencil_strength` -> `core.stencil.stencil_lights` against
+  every exported face, within 1 mm (`STENCIL_TOLERANCE_M`, converted to scene units with
+  `scene.unit_settings.scale_length`: 1 scene unit = scale_length metres).
+
+Faces are laid out as the exported scene has them (`core.scene_data.ExportedScene`): one
+`FaceGeometry` row per exported face, one "loop" per exported corner, in the solver's corner
+order (a mirrored object's faces are reversed there), with solver face id = exported face
+index. Blender's per-loop arrays are gathered through `corner_loop`; Blender's loop triangles
+go with them, so a fade is interpolated as Blender displays it.
+
+Reading and conversion are split: `PaintInputs.signature()` hashes what was read, so the live
+mode converts and syncs only when the paint changed. Nothing here keeps a bpy reference.
+Errors the user must fix (a mask without pixels, a UV map that does not exist, NaN paint)
+raise `PaintError` naming the object.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from typing import List, Optional
+
+import bpy
+import numpy as np
+
+from ..core import paint, scene_data, stencil
+from ..core.lightmap import srgb_decode
+from ..core.lights import FaceGeometry
+
+EMIT_ATTRIBUTE = "hirad_emit"
+STENCIL_TOLERANCE_M = 1e-3  # metres: a stencil within 1 mm of a surface lights it
+MESH_KINDS = ("MESH", "INSTANCE")
+
+
+class PaintError(ValueError):
+    """Paint HiRad cannot read; the message names the object and says what to fix."""
+
+
+@dataclasses.dataclass
+class MaskInput:
+    """One object's painted mask, read: chunk of the exported scene, object name, image
+    (H, W, 3) float32 linear (row 0 = v 0), uvs (C_k, 2) float32 per exported corner of the
+    chunk, strength (emit_strength), and the image / UV map names for messages."""
+
+    chunk: int
+    name: str
+    image: np.ndarray
+    uvs: np.ndarray
+    strength: float
+    image_name: str
+    uv_map: str
+
+
+@dataclasses.dataclass
+class StencilInput:
+    """One stencil object: its name, world polygons (list of (M, 3) float64, scene units) and
+    emission (3,) radiance W sr^-1 m^-2 (stencil_color x stencil_strength)."""
+
+    name: str
+    polygons: list
+    emission: np.ndarray
+
+
+@dataclasses.dataclass
+class PaintInputs:
+    """Everything painted, as arrays (F exported faces, C exported corners).
+
+    corner_colors: (C, 3) float32 linear paint per exported corner, or None when no exported
+        object has a `hirad_emit` attribute; face_strength (F,) float64 emit_strength per
+        face; paint_objects: names of the objects whose attribute was read.
+    triangle_sources: (chunk, object name, read the original mesh) of each chunk with
+        non-black paint, whose loop triangles `paint_lights` reads (only then: the live mode
+        hashes far more often than it converts); depsgraph: the one the paint was read from
+        (transient, like the whole PaintInputs).
+    masks, stencils: MaskInput, StencilInput lists; tolerance: the stencil distance in scene
+        units. content_hash: the exported scene's (the solve's) hash. warnings: for the user.
+    """
+
+    content_hash: str
+    corner_colors: Optional[np.ndarray]
+    face_strength: np.ndarray
+    paint_objects: List[str]
+    triangle_sources: list
+    depsgraph: object
+    masks: List[MaskInput]
+    stencils: List[StencilInput]
+    tolerance: float
+    warnings: List[str] = dataclasses.field(default_factory=list)
+
+    def signature(self) -> str:
+        """Hash of everything that sets the desired lights (the live mode compares it)."""
+        digest = hashlib.blake2b(digest_size=16)
+        digest.update(self.content_hash.encode())
+        digest.update(np.float64(self.tolerance).tobytes())
+        if self.corner_colors is not None:
+            digest.update(b"vertex")
+            digest.update(np.ascontiguousarray(self.corner_colors).tobytes())
+            digest.update(np.ascontiguousarray(self.face_strength).tobytes())
+        for mask in self.masks:
+            digest.update(f"mask:{mask.chunk}:{mask.strength!r}".encode())
+            digest.update(np.asarray(mask.image.shape, np.int64).tobytes())
+            digest.update(np.ascontiguousarray(mask.image).tobytes())
+            digest.update(np.ascontiguousarray(mask.uvs).tobytes())
+        for item in self.stencils:
+            digest.update(f"stencil:{item.name}:{len(item.polygons)}".encode())
+            digest.update(np.ascontiguousarray(item.emission).tobytes())
+            for polygon in item.polygons:
+                digest.update(np.asarray(polygon.shape, np.int64).tobytes())
+                digest.update(np.ascontiguousarray(polygon).tobytes())
+        return digest.hexdigest()
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry of the exported faces (cached per exported scene: it only changes with a new solve)
+
+_GEOMETRY_CACHE: dict = {}
+
+
+def scene_geometry(exported: scene_data.ExportedScene) -> FaceGeometry:
+    """FaceGeometry of every exported face (rows = exported faces, loops = exported corners,
+    face ids = solver face ids), built once per exported scene."""
+    cached = _GEOMETRY_CACHE.get("scene")
+    if cached is not None and cached[0] is exported:
+        return cached[1]
+    offsets = exported.corner_offsets
+    geometry = FaceGeometry(exported.vertices[exported.face_indices], offsets[:-1],
+                            exported.face_sizes.astype(np.int64),
+                            np.arange(exported.num_faces, dtype=np.int64))
+    _GEOMETRY_CACHE.clear()
+    _GEOMETRY_CACHE["scene"] = (exported, geometry)
+    return geometry
+
+
+def content_hash(exported: scene_data.ExportedScene) -> str:
+    """exported.content_hash(), computed once per exported scene (the live mode reads often)."""
+    cached = _GEOMETRY_CACHE.get("hash")
+    if cached is not None and cached[0] is exported:
+        return cached[1]
+    value = exported.content_hash()
+    _GEOMETRY_CACHE["hash"] = (exported, value)
+    return value
+
+
+def chunk_geometry(exported: scene_data.ExportedScene, chunk: int) -> FaceGeometry:
+    """FaceGeometry of one chunk's faces (loops = the chunk's corners, from 0), cached."""
+    whole = scene_geometry(exported)  # also resets the cache for a new exported scene
+    f0, f1 = int(exported.chunk_faces[chunk]), int(exported.chunk_faces[chunk + 1])
+    if f0 == 0 and f1 == exported.num_faces:
+        return whole  # the only chunk: the same rows and loops
+    key = ("chunk", chunk)
+    if key not in _GEOMETRY_CACHE:
+        offsets = exported.corner_offsets
+        c0, c1 = int(offsets[f0]), int(offsets[f1])
+        _GEOMETRY_CACHE[key] = FaceGeometry(
+            exported.vertices[exported.face_indices[c0:c1]], offsets[f0:f1] - c0,
+            exported.face_sizes[f0:f1].astype(np.int64), np.arange(f0, f1, dtype=np.int64))
+    return _GEOMETRY_CACHE[key]
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading
+
+
+def stencil_tolerance(scene) -> float:
+    """1 mm in scene units (scene units are scale_length metres each)."""
+    scale = float(scene.unit_settings.scale_length)
+    return STENCIL_TOLERANCE_M / (scale if scale > 0.0 else 1.0)
+
+
+def _mesh_counts(mesh):
+    return len(mesh.vertices), len(mesh.polygons), len(mesh.loops)
+
+
+def _loop_colors(mesh, attribute) -> np.ndarray:
+    """(L, 3) float32 linear color per loop of a color attribute (CORNER or POINT)."""
+    values = np.empty(len(attribute.data) * 4, np.float32)
+    attribute.data.foreach_get("color", values)
+    values = values.reshape(-1, 4)[:, :3]
+    if attribute.domain == "CORNER":
+        return values
+    loop_vertex = np.empty(len(mesh.loops), np.int32)
+    mesh.loops.foreach_get("vertex_index", loop_vertex)
+    return values[loop_vertex]
+
+
+def _loop_triangles(mesh):
+    """((T, 3) loop indices, (T,) polygon index) of Blender's triangulation of the mesh."""
+    if hasattr(mesh, "calc_loop_triangles"):  # computed on demand from Blender 4.0 (kept)
+        mesh.calc_loop_triangles()
+    count = len(mesh.loop_triangles)
+    loops = np.empty(count * 3, np.int32)
+    polygons = np.empty(count, np.int32)
+    mesh.loop_triangles.foreach_get("loops", loops)
+    mesh.loop_triangles.foreach_get("polygon_index", polygons)
+    return loops.reshape(-1, 3), polygons
+
+
+def _resolve_uv_map(name, mesh, props):
+    """The UV map name the mask uses; PaintError if it does not exist."""
+    wanted = props.emit_uv_map
+    if wanted:
+        if wanted not in mesh.uv_layers:
+            available = ", ".join(mesh.uv_layers.keys()) or "none"
+            raise PaintError(f"object '{name}': the mask's UV map '{wanted}' does not exist "
+                             f"(UV maps: {available}); pick one in HiRad > Object")
+        return wanted
+    active = mesh.uv_layers.active
+    if active is None:
+        raise PaintError(f"object '{name}' has an emission mask but no UV map: add one (UV > "
+                         f"Unwrap) or clear the mask")
+    return active.name
+
+
+def _image_linear_rgb(name, image) -> np.ndarray:
+    """(H, W, 3) float32 linear pixels of a mask image; PaintError if it has none."""
+    width, height = int(image.size[0]), int(image.size[1])
+    channels = int(image.channels)
+    if width * height == 0 or channels == 0:
+        raise PaintError(f"object '{name}': the emission mask '{image.name}' has no pixels "
+                         f"({width} x {height}; a missing file?): paint it or pick another")
+    pixels = np.empty(width * height * channels, np.float32)
+    image.pixels.foreach_get(pixels)
+    pixels = pixels.reshape(height, width, channels)
+    rgb = np.repeat(pixels[..., :1], 3, axis=2) if channels < 3 else pixels[..., :3]
+    if not image.is_float and image.colorspace_settings.name == "sRGB":
+        # Byte images hold display-encoded values (as materials.py reads them).
+        rgb = srgb_decode(rgb).astype(np.float32)
+    return np.ascontiguousarray(rgb)
+
+
+def _check_paint(name, what, values):
+    if np.isfinite(values).all() and (values.size == 0 or values.min() >= 0.0):
+        return
+    raise PaintError(f"object '{name}': its {what} holds negative or non-finite values "
+                     f"(NaN or inf): HiRad needs emission >= 0")
+
+
+def _read_object(obj, source, depsgraph, want_colors, want_mask):
+    """Per-loop arrays of an exported object: colors (L, 3) or None, uvs (L, 2) or None,
+    loop triangles, counts (V, P, L), mask image and UV map name.
+
+    A MESH chunk whose evaluated topology equals the original mesh (`source.writable`) reads
+    the original mesh (cheap, no evaluation: what paint modes write); others read the
+    evaluated mesh, as the export did.
+    """
+    name = source.name
+    use_original = source.kind == "MESH" and source.writable
+    holder = obj if use_original else obj.evaluated_get(depsgraph)
+    mesh = obj.data if use_original else holder.to_mesh()
+    try:
+        out = {"counts": _mesh_counts(mesh), "colors": None, "uvs": None}
+        attribute = mesh.color_attributes.get(EMIT_ATTRIBUTE) if want_colors else None
+        if attribute is not None:
+            if attribute.domain not in ("CORNER", "POINT"):
+                raise PaintError(f"object '{name}': '{EMIT_ATTRIBUTE}' must be a Face Corner "
+                                 f"or Vertex color attribute, not {attribute.domain}")
+            colors = _loop_colors(mesh, attribute)
+            _check_paint(name, f"'{EMIT_ATTRIBUTE}' paint", colors)
+            out["colors"] = colors
+        if want_mask:
+            uv_map = _resolve_uv_map(name, mesh, obj.hirad)
+            uvs = np.empty(len(mesh.loops) * 2, np.float32)
+            mesh.uv_layers[uv_map].data.foreach_get("uv", uvs)
+            out["uvs"] = uvs.reshape(-1, 2)
+            out["uv_map"] = uv_map
+    finally:
+        if not use_original:
+            holder.to_mesh_clear()
+    return out
+
+
+def read_paint(context, exported: scene_data.ExportedScene, depsgraph=None) -> PaintInputs:
+    """Reads the paint, masks and stencils of `context`'s view layer for the faces of
+    `exported` (the solution's export). Raises PaintError for paint the user must fix."""
+    depsgraph = depsgraph or context.evaluated_depsgraph_get()
+    offsets = exported.corner_offsets
+    num_corners = int(offsets[-1])
+    face_strength = np.zeros(exported.num_faces)
+    corner_colors = None
+    paint_objects, triangle_sources, masks, warnings = [], [], [], []
+    read_cache = {}
+    for chunk, source in enumerate(exported.sources):
+        if source.kind not in MESH_KINDS:
+            continue
+        obj = bpy.data.objects.get(source.name)
+        if obj is None or obj.type != "MESH":
+            continue
+        props = obj.hirad
+        # The original mesh says whether there is paint (modifiers carry the attribute on).
+        want_colors = EMIT_ATTRIBUTE in obj.data.color_attributes
+        mask_image = props.emit_mask
+        if not want_colors and mask_image is None:
+            continue
+        image = _image_linear_rgb(source.name, mask_image) if mask_image is not None else None
+        key = (source.name, source.kind == "MESH" and source.writable)
+        arrays = read_cache.get(key)
+        if arrays is None:
+            arrays = _read_object(obj, source, depsgraph, want_colors, mask_image is not None)
+            read_cache[key] = arrays
+        f0, f1 = int(exported.chunk_faces[chunk]), int(exported.chunk_faces[chunk + 1])
+        c0, c1 = int(offsets[f0]), int(offsets[f1])
+        _, num_polygons, num_loops = arrays["counts"]
+        if num_polygons != f1 - f0 or num_loops != c1 - c0:
+            raise PaintError(f"object '{source.name}' has changed since the solve "
+                             f"({num_polygons} polygons, {f1 - f0} solved): run HiRad Solve")
+        corner_loop = exported.corner_loop[c0:c1]
+        if arrays["colors"] is not None:
+            if corner_colors is None:
+                corner_colors = np.zeros((num_corners, 3), np.float32)
+            corner_colors[c0:c1] = arrays["colors"][corner_loop]
+            face_strength[f0:f1] = float(props.emit_strength)
+            paint_objects.append(source.name)
+            if arrays["colors"].max(initial=0.0) > paint.BLACK:
+                triangle_sources.append((chunk, source.name, key[1]))
+        if image is not None:
+            _check_paint(source.name, f"emission mask '{mask_image.name}'", image)
+            uvs = arrays["uvs"][corner_loop]
+            if not np.isfinite(uvs).all():
+                raise PaintError(f"object '{source.name}': UV map '{arrays['uv_map']}' holds "
+                                 f"non-finite coordinates")
+            masks.append(MaskInput(chunk, source.name, image, uvs, float(props.emit_strength),
+                                   mask_image.name, arrays["uv_map"]))
+    stencils = read_stencils(context, depsgraph)
+    return PaintInputs(content_hash(exported), corner_colors, face_strength, paint_objects,
+                       triangle_sources, depsgraph, masks, stencils,
+                       stencil_tolerance(context.scene), warnings)
+
+
+def painted_triangles(inputs: PaintInputs, exported: scene_data.ExportedScene):
+    """Blender's loop triangles of the painted faces, as ((T, 3) exported corner indices,
+    (T,) exported face indices): what vertex_paint_lights interpolates the paint over."""
+    offsets = exported.corner_offsets
+    peak = np.maximum.reduceat(inputs.corner_colors.max(axis=1), offsets[:-1]) \
+        if exported.num_faces else np.zeros(0)
+    corners, faces = [np.zeros((0, 3), np.int64)], [np.zeros(0, np.int64)]
+    for chunk, name, use_original in inputs.triangle_sources:
+        obj = bpy.data.objects[name]
+        holder = obj if use_original else obj.evaluated_get(inputs.depsgraph)
+        mesh = obj.data if use_original else holder.to_mesh()
+        try:
+            tris = _loop_triangles(mesh)
+        finally:
+            if not use_original:
+                holder.to_mesh_clear()
+        tri_corners, tri_faces = _exported_triangles(exported, chunk, tris)
+        keep = peak[tri_faces] > paint.BLACK
+        corners.append(tri_corners[keep])
+        faces.append(tri_faces[keep])
+    return np.concatenate(corners), np.concatenate(faces)
+
+
+def _exported_triangles(exported, chunk, tris):
+    """Blender loop triangles ((T, 3) loops, (T,) polygons) of a chunk's mesh -> ((T, 3)
+    exported corner indices, (T,) exported face indices)."""
+    loops, polygons = tris
+    offsets = exported.corner_offsets
+    f0, f1 = int(exported.chunk_faces[chunk]), int(exported.chunk_faces[chunk + 1])
+    c0, c1 = int(offsets[f0]), int(offsets[f1])
+    corner_of_loop = np.empty(c1 - c0, np.int64)
+    corner_of_loop[exported.corner_loop[c0:c1]] = np.arange(c0, c1)
+    face_of_polygon = np.empty(f1 - f0, np.int64)
+    face_of_polygon[exported.face_polygon[f0:f1]] = np.arange(f0, f1)
+    return corner_of_loop[loops], face_of_polygon[polygons]
+
+
+def stencil_objects(view_layer):
+    """The visible stencil mesh objects of a view layer (original objects)."""
+    return [obj for obj in view_layer.objects
+            if obj.type == "MESH" and obj.hirad.is_stencil and not obj.hirad.exclude
+            and obj.visible_get(view_layer=view_layer)]
+
+
+def read_stencils(context, depsgraph=None) -> List[StencilInput]:
+    """The visible stencils' evaluated world polygons and emissions."""
+    depsgraph = depsgraph or context.evaluated_depsgraph_get()
+    out = []
+    for obj in stencil_objects(context.view_layer):
+        props = obj.hirad
+        emission = np.array(props.stencil_color[:3], np.float64) * float(props.stencil_strength)
+        evaluated = obj.evaluated_get(depsgraph)
+        matrix = np.array(evaluated.matrix_world, np.float64)
+        mesh = evaluated.to_mesh()
+        try:
+            nv, npoly, nloop = _mesh_counts(mesh)
+            co = np.empty(nv * 3, np.float32)
+            mesh.vertices.foreach_get("co", co)
+            loop_start = np.empty(npoly, np.int32)
+            loop_total = np.empty(npoly, np.int32)
+            mesh.polygons.foreach_get("loop_start", loop_start)
+            mesh.polygons.foreach_get("loop_total", loop_total)
+            loop_vertex = np.empty(nloop, np.int32)
+            mesh.loops.foreach_get("vertex_index", loop_vertex)
+        finally:
+            evaluated.to_mesh_clear()
+        world = scene_data.transform_points(co.reshape(-1, 3), matrix)
+        sizes, indices, _ = scene_data.gather_corners(loop_start, loop_total, loop_vertex)
+        points = world[indices]
+        polygons = np.split(points, np.cumsum(sizes)[:-1]) if len(sizes) else []
+        out.append(StencilInput(obj.name, polygons, emission))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Conversion
+
+
+def paint_lights(inputs: PaintInputs, exported: scene_data.ExportedScene) -> list:
+    """The desired lights (core.lights.DesiredLight) of what `read_paint` read, on `exported`'s
+    faces: vertex paint, then masks (object by object), then stencils."""
+    lights = []
+    if inputs.corner_colors is not None:
+        geometry = scene_geometry(exported)
+        tri_corners, tri_faces = painted_triangles(inputs, exported)
+        try:
+            lights += paint.vertex_paint_lights(
+                geometry, inputs.corner_colors, inputs.face_strength,
+                loop_triangles=tri_corners, loop_triangle_faces=tri_faces)
+        except ValueError as error:
+            names = ", ".join(inputs.paint_objects)
+            raise PaintError(f"vertex paint of {names}: {error}") from error
+    for mask in inputs.masks:
+        if not mask.strength > 0.0:
+            continue
+        try:
+            lights += paint.texture_paint_lights(chunk_geometry(exported, mask.chunk),
+                                                 mask.image, mask.uvs, mask.strength)
+        except ValueError as error:
+            raise PaintError(f"object '{mask.name}': emission mask '{mask.image_name}' over UV "
+                             f"map '{mask.uv_map}': {error}") from error
+    polygons, emissions, owners = [], [], []
+    for item in inputs.stencils:
+        for polygon in item.polygons:
+            polygons.append(polygon)
+            emissions.append(item.emission)
+            owners.append(item.name)
+    if polygons:
+        try:
+            lights += stencil.stencil_lights(scene_geometry(exported), polygons,
+                                             np.array(emissions), tolerance=inputs.tolerance)
+        except ValueError as error:
+            raise PaintError(f"stencils ({', '.join(sorted(set(owners)))}): {error}") from error
+    return lights
+
+
+def describe_face(exported: scene_data.ExportedScene, face: int) -> str:
+    """"object 'Wall' polygon 3" for a solver face id (messages)."""
+    if not 0 <= face < exported.num_faces:
+        return f"face {face}"
+    source = exported.sources[int(exported.face_chunk[face])]
+    return f"object '{source.name}' polygon {int(exported.face_polygon[face])}"
+
+
+# ---------------------------------------------------------------------------------------------
+# The emitter hook: is anything painted? (so a scene lit only by paint is not refused)
+
+
+def has_painted_lights(context) -> bool:
+    """True when a visible, exported mesh has non-black `hirad_emit` paint or mask pixels with
+    emit_strength > 0, or a visible stencil has a non-zero emission."""
+    context.evaluated_depsgraph_get()  # syncs view_layer.objects with the collections
+    view_layer = context.view_layer
+    for obj in view_layer.objects:
+        if obj.type != "MESH" or not obj.visible_get(view_layer=view_layer):
+            continue
+        props = obj.hirad
+        if props.exclude:
+            continue
+        if props.is_stencil:
+            if max(props.stencil_color[:3]) * props.stencil_strength > 0.0:
+                return True
+            continue
+        if not props.emit_strength > 0.0:
+            continue
+        attribute = obj.data.color_attributes.get(EMIT_ATTRIBUTE)
+        if attribute is not None and len(attribute.data):
+            if _loop_colors(obj.data, attribute).max() > paint.BLACK:
+                return True
+        image = props.emit_mask
+        if image is not None and image.size[0] * image.size[1] > 0:
+            try:
+                if _image_linear_rgb(obj.name, image).max() > paint.BLACK:
+                    return True
+            except PaintError:
+                continue
+    return False
