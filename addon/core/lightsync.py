@@ -158,6 +158,9 @@ class LightSync:
 
         solver:   a _hirad.Solver; `desired`: iterable of DesiredLight.
         method:   'naive', 'ar' or 'fe' (any case). 'ar' and 'fe' need a solved solver.
+                  Every change goes to the solver in one edit_lights call, so the solution is
+                  updated once. Only when the solver refuses an item does the sync go one
+                  light at a time, collecting the errors; then
                   'naive' re-solves once, not once per change: the changes are applied by
                   'fe' (or the first one by 'naive' on an unsolved solver) and then
                   solver.solve(progress) gives the naive solution of the final lights (README:
@@ -183,6 +186,13 @@ class LightSync:
         if m != "naive" and not solved:
             raise RuntimeError(f"LightSync.sync: method '{m}' needs a solved solver; call "
                                "solve() first or use method 'naive'")
+        # Naive on a solved solver: the edits by FE, then one full solve (with progress).
+        batch_method = "fe" if m == "naive" and solved else m
+        if self._sync_batch(solver, wanted, removals, changes, additions, batch_method, result):
+            if batch_method != m:
+                solver.solve(progress)
+            result.seconds = time.perf_counter() - start
+            return result
         # For naive: one full solve at the end instead of one per call.
         step = {"naive": "fe" if solved else "naive"}.get(m, m)
         pending_solve = False
@@ -225,6 +235,37 @@ class LightSync:
             solver.solve(progress)
         result.seconds = time.perf_counter() - start
         return result
+
+    def _sync_batch(self, solver, wanted, removals, changes, additions, method, result):
+        """All of a sync in one solver.edit_lights call: one update (one naive solve, or one
+        incremental solve) however many lights changed. Returns False, having changed
+        nothing, when an item is refused (the caller then goes one light at a time and
+        collects the errors)."""
+        add_specs = []
+        for k in additions:
+            light, emission = wanted[k]
+            spec = {"face": light.face, "emission": emission}
+            if light.kind == KIND_POLYGON:
+                spec["polygon"] = light.polygon
+            else:
+                spec["mask"], spec["uvs"] = light.mask, light.uvs
+            add_specs.append(spec)
+        try:
+            ids = solver.edit_lights(
+                add=add_specs, remove=[self._records[k].id for k in removals],
+                set_emission=[(self._records[k].id, wanted[k][1]) for k in changes],
+                method=method)
+        except ValueError:
+            return False
+        for k in removals:
+            del self._records[k]
+        for k in changes:
+            self._records[k].emission = wanted[k][1].copy()
+        for k, lid in zip(additions, ids):
+            light, emission = wanted[k]
+            self._records[k] = _Record(int(lid), light.face, light.kind, emission.copy())
+        result.removed, result.changed, result.added = len(removals), len(changes), len(ids)
+        return True
 
     def clear(self, solver, method="fe", progress=None):
         """Removes every light this LightSync manages; a SyncResult."""

@@ -174,3 +174,24 @@ def test_keys_ignore_float_noise_and_duplicates_merge():
     k1 = [light_key(l) for l in vertex_paint_lights(faces, colors)]
     k2 = [light_key(l) for l in vertex_paint_lights(faces, colors.copy() + 1e-12)]
     assert k1 == k2 and len(k1) == 3
+
+
+def test_sync_is_one_solver_update_however_many_lights():
+    """All the changes of a sync reach the solver in one edit_lights call: the FE sweeps run
+    once (an update's sweep count), not once per light, and the result equals adding the
+    lights one by one by FE (FE changes no mesh, so the order does not matter)."""
+    scene, faces, face = cornell()
+    desired = cornell_paint(faces, face)
+    assert len(desired) >= 4
+    one = solved(scene, **SETTINGS)
+    sweeps = one.stats()["sweeps"]
+    desired[0].add_to(one, "fe")
+    per_update = one.stats()["sweeps"] - sweeps
+    for light in desired[1:]:
+        light.add_to(one, "fe")
+    s = solved(scene, **SETTINGS)
+    sweeps = s.stats()["sweeps"]
+    r = LightSync().sync(s, desired, "fe")
+    assert r.counts == (len(desired), 0, 0, 0)
+    assert s.stats()["sweeps"] - sweeps <= 2 * per_update
+    assert rel_max(s.face_radiosity(), one.face_radiosity()) < 1e-3
