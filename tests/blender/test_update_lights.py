@@ -207,7 +207,8 @@ class CountingSolver:
 
     def __getattr__(self, name):
         attribute = getattr(self._solver, name)
-        if name in ("add_light", "add_mask_light", "remove_light", "set_light_emission"):
+        if name in ("add_light", "add_mask_light", "remove_light", "set_light_emission",
+                    "edit_lights"):
             def call(*args, method="ar", **kwargs):
                 self.methods.append(method)
                 return attribute(*args, method=method, **kwargs)
@@ -216,8 +217,9 @@ class CountingSolver:
 
 
 def test_naive_solves_once_for_many_lights():
-    """NAIVE with 8 new lights re-solves once (LightSync applies them by FE, then one full
-    solve), and that one solve gives the same solution as a naive solve from scratch."""
+    """NAIVE with 8 new lights re-solves once (LightSync applies them all in one FE
+    edit_lights call, then one full solve), and that one solve gives the same solution as a
+    naive solve from scratch."""
     room = lit_room()
     solve("AR", paint_on_solve=False)
     scenes.add_paint(room)
@@ -228,7 +230,7 @@ def test_naive_solves_once_for_many_lights():
     SESSION.result.solver = counting
     outcome = update("NAIVE")
     assert outcome.sync.added == len(polys) == 8
-    assert counting.solves == 1 and counting.methods == ["fe"] * 8
+    assert counting.solves == 1 and counting.methods == ["fe"]
     once = counting.face_radiosity().copy()
     SESSION.result.solver = counting._solver
     scratch, _ = naive_reference()
