@@ -103,7 +103,24 @@ class HIRAD_OT_solve(bpy.types.Operator):
         result = job.result()
         session.SESSION.commit(result)
         self.report({"INFO"}, _stats_line(result))
+        self._report_painted_lights()
         return {"FINISHED"}
+
+    def _report_painted_lights(self):
+        """What the commit's after-solve hook did with the painted lights (ops_lights puts
+        them on the new solver; a hook cannot report, so the operator does)."""
+        from . import ops_lights  # registered after this module: imported when used
+
+        after = ops_lights.LAST_SOLVE_SYNC
+        if after["error"]:
+            self.report({"WARNING"}, f"HiRad: {after['error']}")
+        outcome = after["outcome"]
+        if outcome is None:
+            return
+        if outcome.changed_anything:
+            self.report({"INFO"}, outcome.summary())
+        for message in outcome.warnings:
+            self.report({"WARNING"}, f"HiRad: {message}")
 
     @guarded
     def execute(self, context):

@@ -83,6 +83,18 @@ def naive_reference():
     return result.solver.face_radiosity().copy(), face_areas(result)
 
 
+def test_solve_reports_the_painted_lights_it_applied(capfd):
+    # hirad.solve puts the painted lights on the new solver (paint_on_solve) and says so:
+    # the report names the method and the count, the same numbers as the solver's lights.
+    room = lit_room()
+    paint_gradient_and_full(room)
+    capfd.readouterr()
+    result = solve("FE", paint_on_solve=True)
+    out = capfd.readouterr().out
+    assert len(result.solver.lights()) == 2
+    assert "Info: HiRad FE: 2 added, 0 removed, 0 changed" in out  # a report, not a print
+
+
 # Bounds: the targets (AR within 2% of naive, FE within 5%, as in
 # tests/python/test_dynamic.py). Measured here (bf_epsilon 3e-3, 8 rays): AR 0.52%, FE 0.55%.
 @pytest.mark.parametrize("method, bound", [("AR", 0.02), ("FE", 0.05)])
