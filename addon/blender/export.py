@@ -189,3 +189,16 @@ def _add_area_light(builder, obj, matrix) -> bool:
     builder.add_chunk(source, polygon, [count], indices, np.zeros((1, 3)), radiance[None, :],
                       np.array([-1], np.int32), np.full(count, -1, np.int32))
     return True
+
+
+def mesh_loop_triangles(mesh):
+    """(T, 3) int64 loop indices and (T,) int64 polygon index of each of Blender's loop
+    triangles of `mesh` (its own triangulation, which painted lights and lightmaps follow)."""
+    if hasattr(mesh, "calc_loop_triangles"):  # computed on demand from 4.x, required on 3.x
+        mesh.calc_loop_triangles()
+    count = len(mesh.loop_triangles)
+    loops = np.empty(count * 3, np.int32)
+    polygons = np.empty(count, np.int32)
+    mesh.loop_triangles.foreach_get("loops", loops)
+    mesh.loop_triangles.foreach_get("polygon_index", polygons)
+    return loops.reshape(-1, 3).astype(np.int64), polygons.astype(np.int64)

@@ -36,6 +36,7 @@ import numpy as np
 
 from ..core import lightmap as core_lightmap
 from ..core import scene_data
+from .export import mesh_loop_triangles
 
 LIGHTMAP_UV = "hirad_lightmap"
 IMAGE_PREFIX = "hirad_"
@@ -231,18 +232,6 @@ def chunk_loop_arrays(exported, chunk: int, offsets=None):
     polygon_face = np.empty(f1 - f0, np.int64)
     polygon_face[exported.face_polygon[f0:f1]] = np.arange(f0, f1, dtype=np.int64)
     return loop_world, polygon_face
-
-
-def mesh_loop_triangles(mesh):
-    """(T, 3) int64 loops and (T,) int64 polygon of each loop triangle of `mesh`."""
-    if hasattr(mesh, "calc_loop_triangles"):  # computed on demand from 4.x, required on 3.x
-        mesh.calc_loop_triangles()
-    count = len(mesh.loop_triangles)
-    loops = np.empty(count * 3, np.int32)
-    polygons = np.empty(count, np.int32)
-    mesh.loop_triangles.foreach_get("loops", loops)
-    mesh.loop_triangles.foreach_get("polygon_index", polygons)
-    return loops.reshape(-1, 3).astype(np.int64), polygons.astype(np.int64)
 
 
 def object_triangles(exported, chunk: int, mesh, uv_name: str, offsets=None):

@@ -40,6 +40,7 @@ import numpy as np
 from ..core import paint, scene_data, stencil
 from ..core.lightmap import srgb_decode
 from ..core.lights import FaceGeometry
+from .export import mesh_loop_triangles
 
 EMIT_ATTRIBUTE = "hirad_emit"
 STENCIL_TOLERANCE_M = 1e-3  # metres: a stencil within 1 mm of a surface lights it
@@ -197,18 +198,6 @@ def _loop_colors(mesh, attribute) -> np.ndarray:
     return values[loop_vertex]
 
 
-def _loop_triangles(mesh):
-    """((T, 3) loop indices, (T,) polygon index) of Blender's triangulation of the mesh."""
-    if hasattr(mesh, "calc_loop_triangles"):  # computed on demand from Blender 4.0 (kept)
-        mesh.calc_loop_triangles()
-    count = len(mesh.loop_triangles)
-    loops = np.empty(count * 3, np.int32)
-    polygons = np.empty(count, np.int32)
-    mesh.loop_triangles.foreach_get("loops", loops)
-    mesh.loop_triangles.foreach_get("polygon_index", polygons)
-    return loops.reshape(-1, 3), polygons
-
-
 def _resolve_uv_map(name, mesh, props):
     """The UV map name the mask uses; PaintError if it does not exist."""
     wanted = props.emit_uv_map
@@ -352,7 +341,7 @@ def painted_triangles(inputs: PaintInputs, exported: scene_data.ExportedScene):
         holder = obj if use_original else obj.evaluated_get(inputs.depsgraph)
         mesh = obj.data if use_original else holder.to_mesh()
         try:
-            tris = _loop_triangles(mesh)
+            tris = mesh_loop_triangles(mesh)
         finally:
             if not use_original:
                 holder.to_mesh_clear()
