@@ -33,6 +33,9 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+import cycles_reference  # noqa: E402  (tools/: the Cycles reference settings)
+
 CORNELL_OBJ = os.path.join(ROOT, "scenes", "cornell_box.obj")
 
 # Cornell box: millimetres, y up -> metres, z up, x mirrored about the box's centre so that the
@@ -237,15 +240,7 @@ def render_settings(resolution=(320, 320)):
     scene.render.resolution_x, scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100
     scene.view_settings.view_transform = "Standard"
-    world = bpy.data.worlds.new("Black")
-    world.color = (0.0, 0.0, 0.0)
-    if bpy.app.version < (5, 0, 0):
-        world.use_nodes = False
-    else:  # 5.0: worlds always use nodes
-        for node in world.node_tree.nodes:
-            if node.type == "BACKGROUND":
-                node.inputs["Strength"].default_value = 0.0
-    scene.world = world
+    cycles_reference.black_world(scene)
 
 
 def save(name):

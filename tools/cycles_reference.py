@@ -38,6 +38,11 @@ def reference_settings(scene, samples, seed=0):
     cycles.glossy_bounces = cycles.transmission_bounces = 0
     cycles.transparent_max_bounces = 0
     cycles.caustics_reflective = cycles.caustics_refractive = False
+    black_world(scene)
+
+
+def black_world(scene):
+    """Makes the scene's world (or a new one) black: no light comes from outside."""
     world = scene.world or bpy.data.worlds.new("Black")
     world.color = (0.0, 0.0, 0.0)
     if bpy.app.version < (5, 0, 0):

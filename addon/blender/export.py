@@ -69,7 +69,7 @@ def _add_mesh(builder, materials, mesh_cache, obj, matrix, is_instance):
     key = obj.data.as_pointer() if is_instance else None
     arrays = mesh_cache.get(key) if key is not None else None
     if arrays is None:
-        arrays = _read_mesh(obj)
+        arrays = read_mesh(obj)
         if key is not None:
             mesh_cache[key] = arrays
     if arrays["face_sizes"].size == 0:
@@ -87,7 +87,7 @@ def _add_mesh(builder, materials, mesh_cache, obj, matrix, is_instance):
         corner_loop = scene_data.reverse_winding(face_sizes, corner_loop)
     original_mesh = original.data
     writable = (not is_instance and original_mesh is not None
-                and arrays["counts"] == _mesh_counts(original_mesh))
+                and arrays["counts"] == mesh_counts(original_mesh))
     source = FaceSource(name=name, kind="INSTANCE" if is_instance else "MESH", matrix=matrix,
                         mesh_name=original_mesh.name if original_mesh is not None else "",
                         writable=writable)
@@ -96,11 +96,12 @@ def _add_mesh(builder, materials, mesh_cache, obj, matrix, is_instance):
                       np.arange(len(face_sizes), dtype=np.int32), corner_loop)
 
 
-def _mesh_counts(mesh):
+def mesh_counts(mesh):
+    """(vertices, polygons, loops) of a mesh."""
     return len(mesh.vertices), len(mesh.polygons), len(mesh.loops)
 
 
-def _read_mesh(obj) -> dict:
+def read_mesh(obj) -> dict:
     """Local arrays of an evaluated object's mesh, read in bulk; the temporary mesh is freed.
 
     vertices (V, 3) float32 local; face_sizes (P,), face_indices (L,), corner_loop (L,) int32;
@@ -108,7 +109,7 @@ def _read_mesh(obj) -> dict:
     """
     mesh = obj.to_mesh()
     try:
-        nv, npoly, nloop = _mesh_counts(mesh)
+        nv, npoly, nloop = mesh_counts(mesh)
         vertices = np.empty(nv * 3, np.float32)
         mesh.vertices.foreach_get("co", vertices)
         loop_start = np.empty(npoly, np.int32)

@@ -40,7 +40,7 @@ import numpy as np
 from ..core import paint, scene_data, stencil
 from ..core.lightmap import srgb_decode
 from ..core.lights import FaceGeometry
-from .export import mesh_loop_triangles
+from .export import mesh_counts, mesh_loop_triangles, read_mesh
 
 EMIT_ATTRIBUTE = "hirad_emit"
 STENCIL_TOLERANCE_M = 1e-3  # metres: a stencil within 1 mm of a surface lights it
@@ -182,10 +182,6 @@ def stencil_tolerance(scene) -> float:
     return STENCIL_TOLERANCE_M / (scale if scale > 0.0 else 1.0)
 
 
-def _mesh_counts(mesh):
-    return len(mesh.vertices), len(mesh.polygons), len(mesh.loops)
-
-
 def _loop_colors(mesh, attribute) -> np.ndarray:
     """(L, 3) float32 linear color per loop of a color attribute (CORNER or POINT)."""
     values = np.empty(len(attribute.data) * 4, np.float32)
@@ -251,7 +247,7 @@ def _read_object(obj, source, depsgraph, want_colors, want_mask):
     holder = obj if use_original else obj.evaluated_get(depsgraph)
     mesh = obj.data if use_original else holder.to_mesh()
     try:
-        out = {"counts": _mesh_counts(mesh), "colors": None, "uvs": None}
+        out = {"counts": mesh_counts(mesh), "colors": None, "uvs": None}
         attribute = mesh.color_attributes.get(EMIT_ATTRIBUTE) if want_colors else None
         if attribute is not None:
             if attribute.domain not in ("CORNER", "POINT"):
@@ -382,22 +378,10 @@ def read_stencils(context, depsgraph=None) -> List[StencilInput]:
         emission = np.array(props.stencil_color[:3], np.float64) * float(props.stencil_strength)
         evaluated = obj.evaluated_get(depsgraph)
         matrix = np.array(evaluated.matrix_world, np.float64)
-        mesh = evaluated.to_mesh()
-        try:
-            nv, npoly, nloop = _mesh_counts(mesh)
-            co = np.empty(nv * 3, np.float32)
-            mesh.vertices.foreach_get("co", co)
-            loop_start = np.empty(npoly, np.int32)
-            loop_total = np.empty(npoly, np.int32)
-            mesh.polygons.foreach_get("loop_start", loop_start)
-            mesh.polygons.foreach_get("loop_total", loop_total)
-            loop_vertex = np.empty(nloop, np.int32)
-            mesh.loops.foreach_get("vertex_index", loop_vertex)
-        finally:
-            evaluated.to_mesh_clear()
-        world = scene_data.transform_points(co.reshape(-1, 3), matrix)
-        sizes, indices, _ = scene_data.gather_corners(loop_start, loop_total, loop_vertex)
-        points = world[indices]
+        arrays = read_mesh(evaluated)
+        world = scene_data.transform_points(arrays["vertices"], matrix)
+        sizes = arrays["face_sizes"]
+        points = world[arrays["face_indices"]]
         polygons = np.split(points, np.cumsum(sizes)[:-1]) if len(sizes) else []
         out.append(StencilInput(obj.name, polygons, emission))
     return out

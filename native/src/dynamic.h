@@ -28,10 +28,12 @@ void updateEmittedPower(SolverState& s);
 
 // Adaptive refine (§3.1, Fig. 5): Intersection(R, Q) over the face's
 // quadtrees; partially covered leaves are split down to the minimum element
-// area. Flags in s.refineSource the nodes the light partly covers and the
-// nodes created: the sources whose links the oracle may refine next (a node
-// the light fully covers, or misses, keeps its links: its form factors are
-// exact whatever its emission). Returns the number of elements created.
+// area. Flags in s.refineSource (adding to flags already there) the sources
+// whose links the oracle may refine next: kRefineBoth for the nodes the
+// light partly covers and the nodes created; kRefineReceiverOnly for the
+// nodes it covers wholly (their form factors are exact whatever they emit,
+// so only the receivers may gain; used when receivers may split). Returns
+// the number of elements created.
 int refineForLight(SolverState& s, const LightRecord& light);
 
 // Incremental solve after emission changed on `faces`: Jacobi sweeps from the

@@ -164,3 +164,40 @@ def solve(scene, **settings):
     solver = _hirad.Solver(scene, **settings)
     solver.solve()
     return solver
+
+
+def obj_quads(path):
+    """(F, 4, 3) corners of an all-quad OBJ's faces in file order (= scene face ids)."""
+    vertices, faces = [], []
+    with open(path) as f:
+        for line in f:
+            parts = line.split()
+            if parts and parts[0] == "v":
+                vertices.append([float(x) for x in parts[1:4]])
+            elif parts and parts[0] == "f":
+                faces.append([int(p.split("/")[0]) - 1 for p in parts[1:]])
+    return np.asarray(vertices)[np.asarray(faces)]
+
+
+def atlas_triangles(quads, n, size, cols=5, first_face=0):
+    """Quads (F, 4, 3) cut bilinearly into n x n sub-quads (two triangles each), one UV island
+    per quad in a cols-wide atlas with 1-texel padding. Returns uv (T, 3, 2), world (T, 3, 3),
+    face_id (T,)."""
+    f = len(quads)
+    rows = -(-f // cols)
+    cell = np.array([1.0 / cols, 1.0 / rows])
+    pad = 1.0 / size
+    s = np.linspace(0.0, 1.0, n + 1)
+    st = np.stack(np.meshgrid(s, s, indexing="ij"), axis=-1)
+    corners = np.array([[0, 0], [1, 0], [1, 1], [0, 0], [1, 1], [0, 1]])
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    tri_st = st[i.ravel()[:, None] + corners[:, 0], j.ravel()[:, None] + corners[:, 1]]
+    tri_st = tri_st.reshape(-1, 3, 2)
+    uv, world, face_id = [], [], []
+    for k, q in enumerate(quads):
+        a, b = tri_st[..., 0:1], tri_st[..., 1:2]
+        world.append((1 - a) * (1 - b) * q[0] + a * (1 - b) * q[1] + a * b * q[2]
+                     + (1 - a) * b * q[3])
+        uv.append(np.array([k % cols, k // cols]) * cell + pad + tri_st * (cell - 2 * pad))
+        face_id.append(np.full(len(tri_st), first_face + k))
+    return np.concatenate(uv), np.concatenate(world), np.concatenate(face_id)

@@ -21,43 +21,6 @@ CORNELL = os.path.join(SCENES_DIR, "cornell_box.obj")
 # Helpers and naive references
 
 
-def obj_quads(path):
-    """(F, 4, 3) corners of an all-quad OBJ's faces in file order (= scene face ids)."""
-    vertices, faces = [], []
-    with open(path) as f:
-        for line in f:
-            parts = line.split()
-            if parts and parts[0] == "v":
-                vertices.append([float(x) for x in parts[1:4]])
-            elif parts and parts[0] == "f":
-                faces.append([int(p.split("/")[0]) - 1 for p in parts[1:]])
-    return np.asarray(vertices)[np.asarray(faces)]
-
-
-def atlas_triangles(quads, n, size, cols=5, first_face=0):
-    """Quads (F, 4, 3) cut bilinearly into n x n sub-quads (two triangles each), one UV island
-    per quad in a cols-wide atlas with 1-texel padding. Returns uv (T, 3, 2), world (T, 3, 3),
-    face_id (T,)."""
-    f = len(quads)
-    rows = -(-f // cols)
-    cell = np.array([1.0 / cols, 1.0 / rows])
-    pad = 1.0 / size
-    s = np.linspace(0.0, 1.0, n + 1)
-    st = np.stack(np.meshgrid(s, s, indexing="ij"), axis=-1)
-    corners = np.array([[0, 0], [1, 0], [1, 1], [0, 0], [1, 1], [0, 1]])
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    tri_st = st[i.ravel()[:, None] + corners[:, 0], j.ravel()[:, None] + corners[:, 1]]
-    tri_st = tri_st.reshape(-1, 3, 2)
-    uv, world, face_id = [], [], []
-    for k, q in enumerate(quads):
-        a, b = tri_st[..., 0:1], tri_st[..., 1:2]
-        world.append((1 - a) * (1 - b) * q[0] + a * (1 - b) * q[1] + a * b * q[2]
-                     + (1 - a) * b * q[3])
-        uv.append(np.array([k % cols, k // cols]) * cell + pad + tri_st * (cell - 2 * pad))
-        face_id.append(np.full(len(tri_st), first_face + k))
-    return np.concatenate(uv), np.concatenate(world), np.concatenate(face_id)
-
-
 def texel_centres(width, height):
     """(H*W, 2) centres in texel units, flat index r * W + c."""
     r, c = np.divmod(np.arange(width * height), width)
@@ -164,7 +127,7 @@ def cornell():
     scene, info = _hirad.load_obj(CORNELL)
     solver = _hirad.Solver(scene, bf_epsilon=3e-3)
     solver.solve()
-    quads = obj_quads(CORNELL)
+    quads = builders.obj_quads(CORNELL)
     assert len(quads) == info["faces"] == scene.num_faces and info["mesh_names"][2] == "light"
     return scene, solver, quads
 
@@ -403,7 +366,7 @@ def test_row_order_v0_is_row0(box):
 def test_world_points_on_and_inside_their_faces(cornell):
     scene, solver, quads = cornell
     size = 256
-    uv, world, face_id = atlas_triangles(quads, 3, size)
+    uv, world, face_id = builders.atlas_triangles(quads, 3, size)
     s = lightmap.texel_samples(uv, world, face_id, size, size)
     assert s.overlapping == 0
     scale = 559.2  # mm, the box's size
@@ -427,7 +390,7 @@ def test_world_points_on_and_inside_their_faces(cornell):
 
 def test_chunking_does_not_change_the_result(cornell, monkeypatch):
     _, solver, quads = cornell
-    uv, world, face_id = atlas_triangles(quads, 2, 96)
+    uv, world, face_id = builders.atlas_triangles(quads, 2, 96)
     ref = lightmap.texel_samples(uv, world, face_id, 96, 96)
     monkeypatch.setattr(lightmap, "_CANDIDATE_BUDGET", 7)
     small = lightmap.texel_samples(uv, world, face_id, 96, 96)
@@ -443,7 +406,7 @@ def test_chunking_does_not_change_the_result(cornell, monkeypatch):
 def test_bake_equals_radiosity_at(cornell):
     scene, solver, quads = cornell
     size = 128
-    uv, world, face_id = atlas_triangles(quads, 2, size)
+    uv, world, face_id = builders.atlas_triangles(quads, 2, size)
     s = lightmap.texel_samples(uv, world, face_id, size, size)
     image = lightmap.bake(solver, s, size, size)
     assert image.shape == (size, size, 3) and image.dtype == np.float32
@@ -462,7 +425,7 @@ def test_bake_box_of_quads(box):
         quads.append(rect_quads(o, u, v, 3))
         ids.append(builders.mesh_faces(scene, mesh))
     quads, ids = np.concatenate(quads), np.concatenate(ids)
-    uv, world, local = atlas_triangles(quads, 1, 200, cols=8)
+    uv, world, local = builders.atlas_triangles(quads, 1, 200, cols=8)
     s = lightmap.texel_samples(uv, world, ids[local], 200, 200)
     image = lightmap.bake(solver, s)
     np.testing.assert_array_equal(image[s.mask], solver.radiosity_at(s.face_id, s.point)
@@ -486,7 +449,7 @@ def test_bake_box_of_quads(box):
 
 def test_bake_rejects_size_mismatch(cornell):
     _, solver, quads = cornell
-    uv, world, face_id = atlas_triangles(quads[:2], 1, 16)
+    uv, world, face_id = builders.atlas_triangles(quads[:2], 1, 16)
     s = lightmap.texel_samples(uv, world, face_id, 16, 16)
     with pytest.raises(ValueError, match="width 32 does not match"):
         lightmap.bake(solver, s, 32, 16)
