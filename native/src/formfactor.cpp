@@ -5,6 +5,7 @@
 #include "hirad/formfactor.h"
 
 #include <cmath>
+#include <vector>
 
 #include "formfactor_internal.h"
 
@@ -16,6 +17,38 @@ constexpr double kPi = 3.14159265358979323846;
 
 namespace {
 
+// atan2(y, x) for y >= 0, to double precision: Cephes' atan (Moshier 1984:
+// a rational minimax fit after reduction to |t| <= tan(pi/8)). About three
+// times faster than the C library's, whose correctly rounded path the form
+// factors do not need; it is their inner loop.
+double atan2NonNegative(double y, double x) {
+    constexpr double kPio2 = 1.57079632679489661923, kPio4 = 0.78539816339744830962;
+    constexpr double kTan3Pi8 = 2.41421356237309504880, kMoreBits = 6.123233995736765886130e-17;
+    if (x == 0) return kPio2;
+    double t = y / std::abs(x);  // >= 0
+    double base = 0, extra = 0;
+    if (t > kTan3Pi8) {
+        base = kPio2, extra = kMoreBits, t = -1 / t;
+    } else if (t > 0.66) {
+        base = kPio4, extra = 0.5 * kMoreBits, t = (t - 1) / (t + 1);
+    }
+    const double z = t * t;
+    const double p = (((-8.750608600031904122785e-1 * z - 1.615753718733365076637e1) * z -
+                       7.500855792314704667340e1) *
+                          z -
+                      1.228866684490136173410e2) *
+                         z -
+                     6.485021904942025371773e1;
+    const double q = ((((z + 2.485846490142306297962e1) * z + 1.650270098316988542046e2) * z +
+                       4.328810604912902668951e2) *
+                          z +
+                      4.853903996359136964868e2) *
+                         z +
+                     1.945506571482613964425e2;
+    const double a = base + (t * (z * p / q) + t + extra);
+    return x > 0 ? a : kPi - a;
+}
+
 // Lambert's formula on the part of the polygon above x's tangent plane;
 // `r` has room for 2 * count corners (one-plane clipping emits at most two
 // per edge).
@@ -25,15 +58,33 @@ double clippedLambert(const Vec3& x, const Vec3& n, const Vec3* poly, int count,
     if ((x - poly[0]).dot(polyNormal) <= 0) return 0.0;
 
     // Clip to the upper half-space of x's tangent plane (Sutherland &
-    // Hodgman 1974, one plane).
-    int m = 0;
+    // Hodgman 1974, one plane); most polygons lie wholly above it.
+    // Small polygons (all the solver's) use the stack; the scratch vectors
+    // serve the Python entry point's polygons of any size.
+    double dStack[16];
+    Vec3 relStack[16];
+    std::vector<double> dHeap;
+    std::vector<Vec3> relHeap;
+    if (count > 16) dHeap.resize(count), relHeap.resize(count);
+    double* d = count > 16 ? dHeap.data() : dStack;
+    bool whole = true;
     for (int i = 0; i < count; ++i) {
-        const Vec3 a = poly[i] - x, b = poly[(i + 1) % count] - x;
-        const double da = a.dot(n), db = b.dot(n);
-        if (da >= 0) r[m++] = a;
-        if ((da >= 0) != (db >= 0)) {
-            const double t = da / (da - db);
-            r[m++] = a + t * (b - a);
+        r[i] = poly[i] - x;
+        d[i] = r[i].dot(n);
+        whole = whole && d[i] >= 0;
+    }
+    int m = count;
+    if (!whole) {
+        Vec3* rel = count > 16 ? relHeap.data() : relStack;
+        for (int i = 0; i < count; ++i) rel[i] = r[i];
+        m = 0;
+        for (int i = 0; i < count; ++i) {
+            const int j = i + 1 < count ? i + 1 : 0;
+            if (d[i] >= 0) r[m++] = rel[i];
+            if ((d[i] >= 0) != (d[j] >= 0)) {
+                const double t = d[i] / (d[i] - d[j]);
+                r[m++] = rel[i] + t * (rel[j] - rel[i]);
+            }
         }
     }
     if (m < 3) return 0.0;
@@ -42,11 +93,11 @@ double clippedLambert(const Vec3& x, const Vec3& n, const Vec3* poly, int count,
     double sum = 0;
     for (int k = 0; k < m; ++k) {
         const Vec3& a = r[k];
-        const Vec3& b = r[(k + 1) % m];
+        const Vec3& b = r[k + 1 < m ? k + 1 : 0];
         const Vec3 c = a.cross(b);
         const double cn = c.norm();
         if (cn <= 1e-300) continue;  // collinear with x: no contribution
-        const double gamma = std::atan2(cn, a.dot(b));
+        const double gamma = atan2NonNegative(cn, a.dot(b));
         sum += gamma * n.dot(c) / cn;
     }
     return std::abs(sum) / (2 * kPi);

@@ -127,8 +127,11 @@ def test_two_lights_one_by_one_match_naive_with_both():
     areas = face_areas(both, scene)
     err = face_error(one_by_one.face_radiosity(), both.face_radiosity(), areas)
     print("two AR lights vs naive with both", err)
-    # Measured 2.1% (AR's transport correction is the base lighting's; see README).
-    assert err < 0.025
+    # Measured 2.5% (AR's transport correction is the base lighting's; see README). It was
+    # 2.1% before AR's links could move onto the receivers' existing children, which took the
+    # point error against a fine naive reference (bf_epsilon 3e-4) from 6.4% to 4.8% while
+    # the face means went from 2.9% to 3.3% (the stale correction scales those links twice).
+    assert err < 0.03
 
 
 def test_change_emission_is_linear():
@@ -349,10 +352,11 @@ def test_edit_lights_mixed_edits_and_ar():
                       method="naive")
     err = face_error(s.face_radiosity(), naive.face_radiosity(), face_areas(naive, scene))
     print("mixed AR batch vs naive", err)
-    # Measured 3.6% (the same edits one call at a time by AR: 3.3%; by FE: 5.5%). A whole
-    # emitting floor changes the light's distribution most, where AR's transport correction,
-    # the base lighting's, is stalest.
-    assert err < 0.04
+    # Measured 4.5% (3.6% before AR's links could move onto existing children: see
+    # test_two_lights_one_by_one_match_naive_with_both; by FE: 5.5%). A whole emitting floor
+    # changes the light's distribution most, where AR's transport correction, the base
+    # lighting's, is stalest.
+    assert err < 0.05
     s.edit_lights(remove=ids + [a], method="fe")
     assert s.lights() == []
 
