@@ -384,6 +384,11 @@ py::dict statsDict(const hirad::SolverStats& s) {
     d["last_update_method"] = s.lastUpdateMethod;
     d["elements_added"] = s.elementsAdded;
     d["links_added"] = s.linksAdded;
+    d["element_bytes"] = s.elementBytes;
+    d["link_bytes"] = s.linkBytes;
+    d["bytes_per_element"] = s.elements > 0 ? double(s.elementBytes) / double(s.elements) : 0.0;
+    d["bytes_per_link"] = s.links > 0 ? double(s.linkBytes) / double(s.links) : 0.0;
+    d["peak_memory_bytes"] = s.peakMemoryBytes;
     return d;
 }
 

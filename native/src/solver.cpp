@@ -1,5 +1,7 @@
 #include "hirad/solver.h"
 
+#include <sys/resource.h>
+
 #include <tbb/blocked_range.h>
 #include <tbb/info.h>
 #include <tbb/parallel_for.h>
@@ -22,6 +24,31 @@ using Clock = std::chrono::steady_clock;
 
 double secondsSince(Clock::time_point t) {
     return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// The process's peak resident set, bytes (Linux reports ru_maxrss in KiB).
+std::int64_t peakResidentBytes() {
+    struct rusage usage {};
+    if (getrusage(RUSAGE_SELF, &usage) != 0) return 0;
+    return static_cast<std::int64_t>(usage.ru_maxrss) * 1024;
+}
+
+// Element, leaf, link and ray counts and the storage they take.
+void countStats(const SolverState& st, SolverStats& s) {
+    s.elements = static_cast<std::int64_t>(st.elements.size());
+    s.leaves = 0;
+    for (const Element& e : st.elements) s.leaves += e.leaf() ? 1 : 0;
+    s.links = 0;
+    std::int64_t linkCapacity = 0;
+    for (const auto& l : st.links) {
+        s.links += static_cast<std::int64_t>(l.size());
+        linkCapacity += static_cast<std::int64_t>(l.capacity());
+    }
+    s.rays = st.rays.load();
+    s.elementBytes = static_cast<std::int64_t>(st.elements.capacity() * sizeof(Element) +
+                                               st.links.capacity() * sizeof(std::vector<Link>));
+    s.linkBytes = linkCapacity * static_cast<std::int64_t>(sizeof(Link));
+    s.peakMemoryBytes = peakResidentBytes();
 }
 
 // Builds the root patches, their Embree scene and the scale-dependent
@@ -231,12 +258,7 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
     st->poll = nullptr;
 
     SolverStats& s = st->stats;
-    s.elements = static_cast<std::int64_t>(st->elements.size());
-    s.leaves = 0;
-    for (const Element& e : st->elements) s.leaves += e.leaf() ? 1 : 0;
-    s.links = 0;
-    for (const auto& l : st->links) s.links += static_cast<std::int64_t>(l.size());
-    s.rays = st->rays.load();
+    countStats(*st, s);
     s.rayCpuSeconds = 1e-9 * double(st->rayNanoseconds.load());
     s.lastChange = change;
     s.linkSeconds = linkSeconds;
@@ -362,13 +384,7 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
                 impl_->journals.clear();
             }
         }
-        SolverStats& s = st.stats;
-        s.elements = static_cast<std::int64_t>(st.elements.size());
-        s.leaves = 0;
-        for (const Element& e : st.elements) s.leaves += e.leaf() ? 1 : 0;
-        s.links = 0;
-        for (const auto& l : st.links) s.links += static_cast<std::int64_t>(l.size());
-        s.rays = st.rays.load();
+        countStats(st, st.stats);
         if (folded) {
             impl_->reconstruction = std::make_unique<Reconstruction>(st, arena);  // fewer elements
         } else if (st.elements.size() == elementsAtStart) {

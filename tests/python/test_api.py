@@ -16,7 +16,8 @@ STATS_KEYS = {"input_faces", "skipped_faces", "root_patches", "elements", "leave
               "rays", "iterations", "sweeps", "seconds", "link_seconds", "gather_seconds",
               "ray_cpu_seconds", "last_update_seconds", "last_update_method",
               "elements_added", "links_added",
-              "min_area", "last_change", "threads"}
+              "min_area", "last_change", "threads", "element_bytes", "link_bytes",
+              "bytes_per_element", "bytes_per_link", "peak_memory_bytes"}
 SCENES_DIR = os.path.join(os.path.dirname(__file__), os.pardir, os.pardir, "scenes")
 
 
@@ -46,6 +47,24 @@ def test_stats_elements_links(room):
     assert np.all(lk["form_factor"] > 0)
     # The block hides parts of the room from each other.
     assert np.any(lk["visibility"] < 1)
+
+
+def test_stats_memory(room):
+    # A link is its source id and four floats at least (solver.h's Link: 24 bytes), and
+    # vector growth at most doubles its storage; an element holds its corners, normal and
+    # centroid (6 x 3 doubles) and six RGB triples at least. The process's peak resident
+    # set holds them both.
+    s = builders.solve(room, min_area=1e-3)
+    st = s.stats()
+    assert 20 <= st["bytes_per_link"] <= 2 * 32
+    assert st["bytes_per_element"] >= 8 * (6 * 3 + 6 * 3)
+    assert st["link_bytes"] == pytest.approx(st["bytes_per_link"] * st["links"])
+    assert st["element_bytes"] == pytest.approx(st["bytes_per_element"] * st["elements"])
+    assert st["peak_memory_bytes"] >= st["element_bytes"] + st["link_bytes"]
+    # FE adds no element: the element storage stays as it was. Face 0 is the floor, y = 0.
+    s.add_light(0, np.array([[0.7, 0.0, 0.7], [0.7, 0.0, 0.9], [0.9, 0.0, 0.9]]),
+                [1.0, 1.0, 1.0], method="fe")
+    assert s.stats()["element_bytes"] == st["element_bytes"]
     assert "solved=True" in repr(s) and "Scene(meshes=" in repr(room)
 
 

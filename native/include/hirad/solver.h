@@ -38,6 +38,13 @@ struct SolverStats {
     std::string lastUpdateMethod;
     std::int64_t elementsAdded = 0;  // by the last update
     std::int64_t linksAdded = 0;     // by the last update (net)
+    // Memory, after the last solve or update: the element array and each
+    // element's link-list header (allocated capacity), the links themselves,
+    // and the peak resident set of the whole process (getrusage; inside
+    // Blender that includes Blender).
+    std::int64_t elementBytes = 0;
+    std::int64_t linkBytes = 0;
+    std::int64_t peakMemoryBytes = 0;
     std::string ToString() const;
 };
 
