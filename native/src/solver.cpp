@@ -1,7 +1,6 @@
 #include "hirad/solver.h"
 
 #include <sys/resource.h>
-
 #include <tbb/blocked_range.h>
 #include <tbb/info.h>
 #include <tbb/parallel_for.h>
