@@ -46,18 +46,23 @@ Rgb pushPull(std::vector<Element>& elements, int e, const Rgb& above, double& ma
 double gatherSweep(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
     std::vector<double> change(st.numRoots, 0.0);
+    // The sources' radiosities side by side: the links read them in no
+    // particular order, and whole elements would crowd them out of cache.
+    thread_local std::vector<Rgb> radiosity;
+    radiosity.resize(n);
+    for (int e = 0; e < n; ++e) radiosity[e] = st.elements[e].radiosity;
+    const Rgb* b = radiosity.data();
     arena.execute([&] {
-        tbb::parallel_for(tbb::blocked_range<int>(0, n, 256),
-                          [&](const tbb::blocked_range<int>& range) {
-                              for (int r = range.begin(); r < range.end(); ++r) {
-                                  Rgb g = Rgb::Zero();
-                                  for (const Link& l : st.links[r]) {
-                                      g += (double(l.formFactor) * double(l.visibility)) *
-                                           st.elements[l.source].radiosity;
-                                  }
-                                  st.elements[r].gathered = g;
-                              }
-                          });
+        tbb::parallel_for(
+            tbb::blocked_range<int>(0, n, 256), [&](const tbb::blocked_range<int>& range) {
+                for (int r = range.begin(); r < range.end(); ++r) {
+                    Rgb g = Rgb::Zero();
+                    for (const Link& l : st.links[r]) {
+                        g += (double(l.formFactor) * double(l.visibility)) * b[l.source];
+                    }
+                    st.elements[r].gathered = g;
+                }
+            });
         tbb::parallel_for(tbb::blocked_range<int>(0, st.numRoots, 1),
                           [&](const tbb::blocked_range<int>& range) {
                               for (int root = range.begin(); root < range.end(); ++root) {
