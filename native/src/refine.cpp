@@ -495,8 +495,51 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
 // is taken as exact for every part of the receiver.
 constexpr double kSmoothKernelVariation = 0.1;
 
+// How many levels below a link's source the correction looks for the
+// source's radiosity distribution (see exactFrom below).
+constexpr int kSourceDepth = 3;
+
 void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
+    // What link l brings to `leaf` with the leaf's own mean form factor
+    // fLeaf, visibility left out. A coarse source's mean radiosity is right
+    // on average but not for every receiver: the point kernel from the leaf
+    // weights the source's parts unequally, and in a room the two correlate
+    // (the bright middle of a floor sees more of the ceiling than its dim
+    // edges), so the plain mean loses energy link by link (4% of the
+    // indirect light of an empty Cornell box). Where the kernel varies
+    // across a source with children, its descendants down to kSourceDepth
+    // levels (or leaves) weight their radiosities by the point kernel
+    // cos cos A / r^2 from the leaf's centre, normalised to fLeaf. Uniform
+    // radiosity is left as it is (a closed room still gives E / (1 - rho)).
+    auto exactFrom = [&](const Element& leaf, const Link& l, double fLeaf) -> Rgb {
+        const Element& src = st.elements[l.source];
+        if (src.leaf() || l.sourceVariation < kSmoothKernelVariation) {
+            return fLeaf * src.radiosity;
+        }
+        Rgb t = Rgb::Zero();
+        double wsum = 0;
+        int stack[4 * kSourceDepth], depth[4 * kSourceDepth], top = 0;
+        for (int c = src.firstChild; c < src.firstChild + 4; ++c) stack[top] = c, depth[top++] = 1;
+        while (top > 0) {
+            --top;
+            const int c = stack[top], level = depth[top];
+            const Element& part = st.elements[c];
+            if (!part.leaf() && level < kSourceDepth) {
+                for (int k = part.firstChild; k < part.firstChild + 4; ++k) {
+                    stack[top] = k, depth[top++] = level + 1;
+                }
+                continue;
+            }
+            const Vec3 d = part.centroid - leaf.centroid;
+            const double r2 = d.squaredNorm();
+            const double w = std::max(0.0, d.dot(leaf.normal)) *
+                             std::max(0.0, -d.dot(part.normal)) * part.area / (r2 * r2);
+            t += w * part.radiosity;
+            wsum += w;
+        }
+        return wsum > 0 ? Rgb(fLeaf / wsum * t) : Rgb(fLeaf * src.radiosity);
+    };
     chunkedFor(st, arena, n, 64, [&](const tbb::blocked_range<int>& range) {
         for (int li = range.begin(); li < range.end(); ++li) {
             Element& leaf = st.elements[li];
@@ -505,7 +548,7 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             for (const Link& l : st.links[li]) {
                 const Rgb t = double(l.formFactor) * l.visibility * st.elements[l.source].radiosity;
                 hierarchical += t;
-                exact += t;
+                exact += double(l.visibility) * exactFrom(leaf, l, double(l.formFactor));
             }
             for (int a = leaf.parent; a >= 0; a = st.elements[a].parent) {
                 for (const Link& l : st.links[a]) {
@@ -514,10 +557,10 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                     hierarchical += double(l.formFactor) * b;
                     // Where the kernel hardly varies across the ancestor
                     // its mean is the leaf's too: skip the evaluation.
-                    exact +=
-                        (l.receiverVariation < kSmoothKernelVariation ? double(l.formFactor)
-                                                                      : meanFormFactor(leaf, src)) *
-                        b;
+                    const double f = l.receiverVariation < kSmoothKernelVariation
+                                         ? double(l.formFactor)
+                                         : meanFormFactor(leaf, src);
+                    exact += double(l.visibility) * exactFrom(leaf, l, f);
                 }
             }
             for (int c = 0; c < 3; ++c) {

@@ -320,8 +320,11 @@ TEST(SolverEnergy, EmittedPowerAllArrivesInsideAClosedCube) {
 
 TEST(SolverEnergy, LinkPowerMatchesFaceRadiosity) {
     // Gather then push-pull conserve energy: the power arriving along a face's links
-    // equals A_f (B_f - E_f) / rho_f, by the radiosity equation. Equal to the
-    // convergence tolerance (1e-4 relative change per sweep), checked at 1e-3.
+    // equals A_f (B_f - E_f) / rho_f, by the radiosity equation, up to the transport
+    // correction: its source-side part moves power between faces on purpose (a coarse
+    // source's radiosity weighted by the kernel from each receiving leaf, which the
+    // links' plain mean misses; normalizeTransport). Measured 0.16-0.47% here; 0.1%
+    // before that part, at the sweeps' tolerance (1e-4 relative change).
     Scene scene;
     std::vector<Quad> box = boxInward(Vec3(0, 0, 0), Vec3(1, 2, 1.5));
     addQuad(scene, box[1], grey(0), grey(1));
@@ -334,7 +337,7 @@ TEST(SolverEnergy, LinkPowerMatchesFaceRadiosity) {
     for (int f = 1; f < scene.numFaces(); ++f) {
         const double rho = scene.reflectance(f)[0];
         const double expected = area[f] * (b[f][0] - scene.emission(f)[0]) / rho;
-        EXPECT_LT(relErr(p.toFace[f], expected), 1e-3)
+        EXPECT_LT(relErr(p.toFace[f], expected), 6e-3)
             << "face " << f << ": links bring " << p.toFace[f] << ", radiosity implies "
             << expected;
     }

@@ -47,9 +47,10 @@ def test_uniform_paint_equals_emitting_face():
     """Paint of one color on a whole face = the face emitting that radiance. The 1 x 1 mask
     by naive differs from the emitting scene only by the mask face's finer elements (naive
     refines a mask face to the finest size); the bound is the solver's own convergence
-    tolerance (1e-4, the largest change relative to the largest radiosity). Measured 9.7e-6
-    for the mask and 1.5e-4 for a polygon light equal to the face (naive cuts it into two
-    triangles), which is why uniform paint becomes a 1 x 1 mask."""
+    tolerance (1e-4, the largest change relative to the largest radiosity). Measured 4.1e-5
+    for the mask and 2.2e-5 for a polygon light equal to the face (naive cuts it into two
+    triangles; 1.5e-4 before the transport correction weighted coarse sources by the kernel,
+    which is why uniform paint became a 1 x 1 mask, still the simpler light)."""
     ref = solved(room(emit={("back", 3): E}).scene).face_radiosity()
     b = room()
     faces = b.faces("back")
@@ -65,7 +66,7 @@ def test_uniform_paint_equals_emitting_face():
     err_poly = rel_max(poly_solver.face_radiosity(), ref)
     print("uniform paint vs emitting face: 1x1 mask", err_mask, "whole-face polygon", err_poly)
     assert err_mask < 1e-4
-    assert err_mask < err_poly
+    assert err_poly < 1e-4
 
 
 def test_fade_across_quad_emits_half_the_power():
