@@ -39,7 +39,8 @@ add_library(hirad_core STATIC
   native/src/obj_io.cpp
   native/src/regions.cpp
   native/src/dynamic.cpp
-  native/src/visibility_embree.cpp)
+  native/src/visibility_embree.cpp
+  native/src/raycast.cpp)
 target_include_directories(hirad_core PUBLIC native/include PRIVATE native/src)
 target_link_libraries(hirad_core PUBLIC Eigen3::Eigen PRIVATE embree TBB::tbb tinyobjloader::tinyobjloader_double)
 target_compile_options(hirad_core PRIVATE -Wall -Wextra)
@@ -55,7 +56,7 @@ if(HIRAD_PYTHON)
   endif()
   find_package(Python 3 REQUIRED COMPONENTS Interpreter Development.Module)
   find_package(pybind11 CONFIG REQUIRED)
-  pybind11_add_module(_hirad native/python/module.cpp)
+  pybind11_add_module(_hirad native/python/module.cpp native/python/raycast_bindings.cpp)
   target_link_libraries(_hirad PRIVATE hirad_core)
   set_target_properties(_hirad PROPERTIES
     LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/addon)

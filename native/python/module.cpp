@@ -1075,6 +1075,8 @@ void registerObjIo(py::module_& m) {
 
 }  // namespace
 
+void bindRayCaster(py::module_& m);  // raycast_bindings.cpp
+
 PYBIND11_MODULE(_hirad, m) {
     m.doc() = "HiRad: hierarchical radiosity (numpy in, numpy out; radiance units).";
     registerExceptions(m);
@@ -1082,4 +1084,5 @@ PYBIND11_MODULE(_hirad, m) {
     registerSolver(m);
     registerFormFactors(m);
     registerObjIo(m);
+    bindRayCaster(m);
 }

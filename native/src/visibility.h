@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -27,6 +28,27 @@ class Visibility {
 
 // Builds the Embree scene over the given triangles (3 corners each).
 std::unique_ptr<Visibility> makeEmbreeVisibility(const std::vector<std::array<Vec3, 3>>& triangles);
+
+// Packets of up to 16 rays over an indexed triangle mesh, both sides of each
+// triangle, for RayCaster (hirad/raycast.h). Rays [start, start + count),
+// count <= 16, of arrays of 3 floats per ray (directions not necessarily
+// unit), over t in [tNear, tFar[i]]. Thread safe.
+class RayPackets {
+  public:
+    virtual ~RayPackets() = default;
+    // out[i] = 1 when ray i hits a triangle within its interval, else 0.
+    virtual void occluded16(const float* origins, const float* directions, float tNear,
+                            const float* tFar, std::size_t start, int count,
+                            std::uint8_t* out) const = 0;
+    // tHit[i] / prim[i]: the nearest hit's t and triangle, or +inf / -1.
+    virtual void intersect16(const float* origins, const float* directions, float tNear,
+                             const float* tFar, std::size_t start, int count, float* tHit,
+                             std::int32_t* prim) const = 0;
+};
+
+// vertices and triangles as RayCaster takes them (indices checked by it).
+std::unique_ptr<RayPackets> makeEmbreeRayPackets(const std::vector<std::array<float, 3>>& vertices,
+                                                 const std::vector<std::array<int, 3>>& triangles);
 
 // Sets flush-to-zero / denormals-are-zero for the ray caster on this thread
 // and restores the previous FPU mode when it goes out of scope, so the host

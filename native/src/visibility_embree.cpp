@@ -1,12 +1,16 @@
 // The only file that includes Embree. Embree 3 API: rtcOccluded16 packets of a
 // link's shadow rays (one origin region, jittered targets), which Embree
-// traces several times faster than single rays.
+// traces several times faster than single rays; and the packets behind
+// RayCaster (hirad/raycast.h), the add-on's sun rays.
 #include <embree3/rtcore.h>
 #include <pmmintrin.h>
 #include <xmmintrin.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <limits>
+#include <stdexcept>
 #include <string>
 
 #include "visibility.h"
@@ -22,43 +26,67 @@ RayFpuScope::~RayFpuScope() { _mm_setcsr(saved_); }
 
 namespace {
 
-class EmbreeVisibility final : public Visibility {
-  public:
-    explicit EmbreeVisibility(const std::vector<std::array<Vec3, 3>>& tris) {
-        device_ = rtcNewDevice("verbose=0");
-        if (!device_) throw std::runtime_error("hirad: Embree device creation failed");
-        scene_ = rtcNewScene(device_);
-        rtcSetSceneFlags(scene_, RTC_SCENE_FLAG_ROBUST);
-        rtcSetSceneBuildQuality(scene_, RTC_BUILD_QUALITY_HIGH);
-        if (!tris.empty()) {
-            RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
-            auto* v = static_cast<float*>(
-                rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
-                                        3 * sizeof(float), 3 * tris.size()));
+// A device and a committed robust, high-quality scene of one triangle mesh:
+// fill(vertices, indices) writes 3 floats per vertex and 3 indices per
+// triangle into Embree's buffers.
+struct EmbreeScene {
+    RTCDevice device = nullptr;
+    RTCScene scene = nullptr;
+
+    template <class Fill>
+    EmbreeScene(std::size_t numVertices, std::size_t numTriangles, const Fill& fill) {
+        device = rtcNewDevice("verbose=0");
+        if (!device) throw std::runtime_error("hirad: Embree device creation failed");
+        scene = rtcNewScene(device);
+        rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST);
+        rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
+        if (numTriangles > 0) {
+            RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+            auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0,
+                                                                  RTC_FORMAT_FLOAT3,
+                                                                  3 * sizeof(float), numVertices));
             auto* idx = static_cast<unsigned*>(
                 rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
-                                        3 * sizeof(unsigned), tris.size()));
-            if (!v || !idx) throw std::runtime_error("hirad: Embree buffer allocation failed");
-            for (size_t t = 0; t < tris.size(); ++t) {
-                for (int k = 0; k < 3; ++k) {
-                    for (int c = 0; c < 3; ++c) v[9 * t + 3 * k + c] = float(tris[t][k][c]);
-                    idx[3 * t + k] = unsigned(3 * t + k);
-                }
+                                        3 * sizeof(unsigned), numTriangles));
+            if (!v || !idx) {
+                rtcReleaseGeometry(geom);
+                release();
+                throw std::runtime_error("hirad: Embree buffer allocation failed");
             }
+            fill(v, idx);
             rtcCommitGeometry(geom);
-            rtcAttachGeometry(scene_, geom);
+            rtcAttachGeometry(scene, geom);
             rtcReleaseGeometry(geom);
         }
-        rtcCommitScene(scene_);
-        if (rtcGetDeviceError(device_) != RTC_ERROR_NONE) {
+        rtcCommitScene(scene);
+        if (rtcGetDeviceError(device) != RTC_ERROR_NONE) {
+            release();
             throw std::runtime_error("hirad: Embree scene build failed");
         }
     }
+    ~EmbreeScene() { release(); }
+    EmbreeScene(const EmbreeScene&) = delete;
+    EmbreeScene& operator=(const EmbreeScene&) = delete;
 
-    ~EmbreeVisibility() override {
-        rtcReleaseScene(scene_);
-        rtcReleaseDevice(device_);
+    void release() {
+        if (scene) rtcReleaseScene(scene);
+        if (device) rtcReleaseDevice(device);
+        scene = nullptr;
+        device = nullptr;
     }
+};
+
+class EmbreeVisibility final : public Visibility {
+  public:
+    explicit EmbreeVisibility(const std::vector<std::array<Vec3, 3>>& tris)
+        : embree_(3 * tris.size(), tris.size(), [&](float* v, unsigned* idx) {
+              for (size_t t = 0; t < tris.size(); ++t) {
+                  for (int k = 0; k < 3; ++k) {
+                      for (int c = 0; c < 3; ++c) v[9 * t + 3 * k + c] = float(tris[t][k][c]);
+                      idx[3 * t + k] = unsigned(3 * t + k);
+                  }
+              }
+          }) {}
 
     int unblockedCount(const Vec3* origins, const Vec3* targets, int n) const override {
         int count = 0;
@@ -106,15 +134,92 @@ class EmbreeVisibility final : public Visibility {
         }
         RTCIntersectContext context;
         rtcInitIntersectContext(&context);
-        rtcOccluded16(valid, scene_, &context, &rays);
+        rtcOccluded16(valid, embree_.scene, &context, &rays);
         for (int i = 0; i < count; ++i) out[i] = rays.tfar[i] >= 0.0f ? 1 : 0;  // hit: -inf
     }
 
-    RTCDevice device_ = nullptr;
-    RTCScene scene_ = nullptr;
+    EmbreeScene embree_;
+};
+
+// Fills a packet with rays [start, start + count), count <= 16; unused lanes
+// are masked off by `valid` and copy ray `start` so they stay finite.
+template <class Packet>
+void fillPacket(const float* origins, const float* directions, float tNear, const float* tFar,
+                std::size_t start, int count, Packet& rays, int* valid) {
+    for (int i = 0; i < 16; ++i) {
+        const bool on = i < count;
+        valid[i] = on ? -1 : 0;
+        const std::size_t r = start + (on ? std::size_t(i) : 0);
+        rays.org_x[i] = origins[3 * r];
+        rays.org_y[i] = origins[3 * r + 1];
+        rays.org_z[i] = origins[3 * r + 2];
+        rays.dir_x[i] = directions[3 * r];
+        rays.dir_y[i] = directions[3 * r + 1];
+        rays.dir_z[i] = directions[3 * r + 2];
+        rays.tnear[i] = tNear;
+        rays.tfar[i] = tFar[r];
+        rays.time[i] = 0.0f;
+        rays.mask[i] = 0xFFFFFFFFu;
+        rays.id[i] = unsigned(i);
+        rays.flags[i] = 0;
+    }
+}
+
+class EmbreeRayPackets final : public RayPackets {
+  public:
+    EmbreeRayPackets(const std::vector<std::array<float, 3>>& vertices,
+                     const std::vector<std::array<int, 3>>& triangles)
+        : embree_(vertices.size(), triangles.size(), [&](float* v, unsigned* idx) {
+              for (std::size_t i = 0; i < vertices.size(); ++i) {
+                  for (int c = 0; c < 3; ++c) v[3 * i + c] = vertices[i][c];
+              }
+              for (std::size_t t = 0; t < triangles.size(); ++t) {
+                  for (int k = 0; k < 3; ++k) idx[3 * t + k] = unsigned(triangles[t][k]);
+              }
+          }) {}
+
+    void occluded16(const float* o, const float* d, float tNear, const float* tFar,
+                    std::size_t start, int count, std::uint8_t* out) const override {
+        alignas(64) RTCRay16 rays;
+        alignas(64) int valid[16];
+        fillPacket(o, d, tNear, tFar, start, count, rays, valid);
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        rtcOccluded16(valid, embree_.scene, &context, &rays);
+        // A hit sets tfar to -inf.
+        for (int i = 0; i < count; ++i) out[start + i] = rays.tfar[i] < 0.0f ? 1 : 0;
+    }
+
+    void intersect16(const float* o, const float* d, float tNear, const float* tFar,
+                     std::size_t start, int count, float* tHit, std::int32_t* prim) const override {
+        alignas(64) RTCRayHit16 rh;
+        alignas(64) int valid[16];
+        fillPacket(o, d, tNear, tFar, start, count, rh.ray, valid);
+        for (int i = 0; i < 16; ++i) {
+            rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+            rh.hit.primID[i] = RTC_INVALID_GEOMETRY_ID;
+            rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+        }
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        rtcIntersect16(valid, embree_.scene, &context, &rh);
+        for (int i = 0; i < count; ++i) {
+            const bool hit = rh.hit.geomID[i] != RTC_INVALID_GEOMETRY_ID;
+            tHit[start + i] = hit ? rh.ray.tfar[i] : std::numeric_limits<float>::infinity();
+            prim[start + i] = hit ? std::int32_t(rh.hit.primID[i]) : -1;
+        }
+    }
+
+  private:
+    EmbreeScene embree_;
 };
 
 }  // namespace
+
+std::unique_ptr<RayPackets> makeEmbreeRayPackets(const std::vector<std::array<float, 3>>& vertices,
+                                                 const std::vector<std::array<int, 3>>& triangles) {
+    return std::make_unique<EmbreeRayPackets>(vertices, triangles);
+}
 
 std::unique_ptr<Visibility> makeEmbreeVisibility(
     const std::vector<std::array<Vec3, 3>>& triangles) {
