@@ -3,6 +3,16 @@
     blender -b FILE.blend -P addon/cli.py -- --method ar --target lightmaps --out DIR
             [--save-blend] [--quality draft|medium|high] [--threads N] [--resolution N]
             [--png] [--no-lights]
+    blender -b FILE.blend -P addon/cli.py -- --frames A:B[:STEP] [--sequence-start S]
+            --method ar|fe|naive --target lightmaps|vertex_colors --out DIR [...]
+    blender -b FILE.blend -P addon/cli.py -- --sequence --out DIR [...]
+
+Sequences (issue 5): --frames bakes frames A..B (every STEP-th) with `hirad.bake_sequence`
+into DIR/<object>/####.exr (or .npy for vertex_colors); --sequence bakes the scene's own
+frame range. A farm chunk gives the whole sequence's first frame with --sequence-start S
+(default: the scene's frame start): it replays the updates of frames S .. A - STEP without
+writing, so every chunk writes the files a single run from S writes (byte-identical; see
+core/sequence.py). DIR/hirad_stats.json then holds the per-frame seconds.
 
 Steps, each timed: enable the add-on (from this folder if it is not installed), `hirad.solve`
 (the base lighting), `hirad.update_lights(method)` (the painted lights: vertex paint, masks,
@@ -99,7 +109,20 @@ def parse_args(argv):
     parser.add_argument("--png", action="store_true", help="lightmaps: also save 8-bit PNGs")
     parser.add_argument("--no-lights", action="store_true",
                         help="skip update_lights: bake the base solution only")
-    return parser.parse_args(argv)
+    parser.add_argument("--frames", metavar="A:B[:STEP]",
+                        help="bake a sequence of frames A..B (inclusive, every STEP-th) with "
+                        "hirad.bake_sequence")
+    parser.add_argument("--sequence", action="store_true",
+                        help="bake the scene's frame range as a sequence")
+    parser.add_argument("--sequence-start", type=int, metavar="S",
+                        help="with --frames: the whole sequence's first frame (default: the "
+                        "scene's frame start); frames S .. A-STEP are replayed, not written")
+    args = parser.parse_args(argv)
+    if args.frames is not None and args.sequence:
+        parser.error("--frames and --sequence exclude each other")
+    if args.sequence_start is not None and args.frames is None:
+        parser.error("--sequence-start needs --frames")
+    return args
 
 
 def run_operator(idname, **kwargs):
@@ -166,6 +189,78 @@ def write_ply(package, result, path):
     hirad.write_ply(path, scene_data.make_native_scene(result.exported, hirad), result.solver)
 
 
+def sequence_frames(package, scene, args):
+    """(FrameRange, sequence start) of --frames / --sequence; CliError for bad ranges."""
+    core_sequence = importlib.import_module(f"{package.__name__}.core.sequence")
+    try:
+        if args.sequence:
+            frames = core_sequence.FrameRange(scene.frame_start, scene.frame_end,
+                                              scene.frame_step)
+        else:
+            frames = core_sequence.parse_frames(args.frames)
+        start = scene.frame_start if args.sequence_start is None else args.sequence_start
+        if args.sequence_start is None and frames.start < start:
+            start = frames.start  # a range before the scene's: its own sequence
+        core_sequence.frame_plan(frames, start)
+    except core_sequence.SequenceError as error:
+        raise CliError(f"frames: {error}") from None
+    return frames, start
+
+
+def run_sequence(args, package, start):
+    """--frames / --sequence: hirad.bake_sequence into args.out; the stats dict."""
+    ops_sequence = importlib.import_module(f"{package.__name__}.blender.ops_sequence")
+    scene = bpy.context.scene
+    frames, sequence_start = sequence_frames(package, scene, args)
+    blend = bpy.data.filepath
+    name = os.path.splitext(os.path.basename(blend))[0] if blend else "untitled"
+    table = StepTable()
+    print(f"hirad cli: {name}: sequence {frames} (from frame {sequence_start}), method "
+          f"{args.method}, target {args.target}, quality {scene.hirad.quality.lower()}",
+          flush=True)
+    print(f"hirad cli: {'step':<24} {'seconds':>11} {'elements':>10} {'links':>12}")
+    table.add("enable add-on", time.perf_counter() - start)
+    t = time.perf_counter()
+    run_operator("hirad.bake_sequence", frame_start=frames.start, frame_end=frames.end,
+                 frame_step=frames.step, method=args.method.upper(),
+                 target=args.target.upper(), directory=args.out,
+                 use_sequence_start=True, sequence_start=sequence_start)
+    seconds = time.perf_counter() - t
+    last = ops_sequence.LAST_SEQUENCE
+    records, summary = last["records"], last["summary"]
+    solves = [r for r in records if r.resolved]
+    updates = summary.incremental_update_seconds
+    table.add("full solves", sum(r.update_seconds for r in solves), count=len(solves))
+    table.add(f"replayed frames ({summary.frames_replayed})",
+              sum(r.read_seconds + r.update_seconds for r in records if not r.written))
+    table.add(f"updates ({args.method}, {len(updates)})", sum(updates),
+              mean_ms=round(1e3 * sum(updates) / max(len(updates), 1), 3))
+    table.add("frame reading", summary.read_seconds)
+    table.add(f"writing ({summary.frames_written} frames)", summary.write_seconds)
+    table.add("bake_sequence", seconds)
+    if args.save_blend:
+        path = os.path.join(args.out, f"{name}.blend")
+        bpy.ops.wm.save_as_mainfile(filepath=path, copy=True, compress=True)
+        last["files"].append(path)
+    total = time.perf_counter() - start
+    print(f"hirad cli: {'total':<24} {total:>9.3f} s", flush=True)
+    stats = {"file": blend, "method": args.method, "target": args.target,
+             "frames": str(frames), "sequence_start": sequence_start,
+             "quality": scene.hirad.quality.lower(), "steps": table.rows,
+             "seconds": round(total, 6),
+             "per_frame": [{"frame": r.frame, "written": r.written, "method": r.method,
+                            "read_seconds": round(r.read_seconds, 6),
+                            "update_seconds": round(r.update_seconds, 6),
+                            "write_seconds": round(r.write_seconds, 6), "lights": r.lights,
+                            "added": r.added, "removed": r.removed, "changed": r.changed,
+                            "full_solve": r.resolved} for r in records],
+             "warnings": list(last["warnings"]), "outputs": list(last["files"])}
+    with open(os.path.join(args.out, "hirad_stats.json"), "w") as f:
+        json.dump(stats, f, indent=1)
+    print(f"hirad cli: wrote {len(last['files'])} files to {args.out}")
+    return stats
+
+
 def run(args):
     """The whole job; returns the stats dict written to hirad_stats.json."""
     start = time.perf_counter()
@@ -176,6 +271,8 @@ def run(args):
     args.out = os.path.abspath(args.out)
     scene = bpy.context.scene
     apply_settings(scene, args)
+    if args.frames is not None or args.sequence:
+        return run_sequence(args, package, start)
     blend = bpy.data.filepath
     name = os.path.splitext(os.path.basename(blend))[0] if blend else "untitled"
     table = StepTable()

@@ -16,7 +16,10 @@ Diffuse color; Cycles renders them Lambertian too) and emitting materials as Emi
 - office.blend: a room with a ceiling panel, a desk and two flat monitors whose screens (an
   inset face of each monitor) are painted with `hirad_emit` (the seed paper's Fig. 2).
 - window_room.blend: a room lit through an emitting window pane in its west wall, with a
-  dappled sun patch painted into the floor's `hirad.emit_mask` (light through trees).
+  dappled sun patch painted into the floor's `hirad.emit_mask` (light through trees). The pane
+  is an opening (`hirad.is_opening`) and a Sun lamp shines through it onto the floor; the lamp
+  is keyframed over frames 1-240 (an afternoon: frame 1 is the still position, frame 240
+  near sunset) for `hirad.bake_sequence` and bench/bench_sequence.py.
 
 The masks are 8-bit images of colorspace Non-Color (their pixels are linear coverage x color
 as stored), packed into the .blend. Everything is deterministic: the same script gives the
@@ -60,6 +63,19 @@ BLOB_COLOR = (1.0, 0.6, 0.3)
 BLOB_STRENGTH = 4.0
 MASK_SIZE = 256
 SUN_STRENGTH = 6.0  # window_room: the sun patch's radiance per unit of mask
+# window_room's Sun lamp: an afternoon sun from the west-south-west (azimuth 250 deg from +y =
+# north, clockwise; elevation 35 deg) through the west window onto the floor; strength W/m^2
+# (irradiance on a surface facing it), angular diameter the real sun's 0.53 deg.
+SUN_LAMP_AZIMUTH, SUN_LAMP_ELEVATION = 250.0, 35.0
+SUN_LAMP_STRENGTH = 20.0
+SUN_LAMP_COLOR = (1.0, 0.95, 0.85)
+SUN_LAMP_ANGLE = math.radians(0.53)
+# window_room's afternoon (issue 5: bench/bench_sequence.py, hirad.bake_sequence): the Sun lamp
+# keyframed over frames 1-240 from the position above (frame 1, so frame 1 is the still sample)
+# on a straight path in azimuth and elevation to near sunset, one key every 12 frames.
+SUN_DAY_FRAMES = 240
+SUN_DAY_END = (295.0, 6.0)  # azimuth, elevation (degrees) at the last frame
+SUN_DAY_KEY_EVERY = 12
 SCREEN_GLOW = (0.75, 0.85, 1.0)  # office: the screens' paint, linear
 SCREEN_STRENGTH = 8.0
 
@@ -224,6 +240,47 @@ def camera(location, rotation_degrees, lens=35.0, sensor=25.0):
     obj.rotation_euler = [math.radians(a) for a in rotation_degrees]
     bpy.context.scene.camera = obj
     return obj
+
+
+def sun_direction(azimuth, elevation):
+    """(3,) unit vector toward a sun at azimuth (degrees clockwise from +y, north) and
+    elevation (degrees above the horizon), x east, z up."""
+    a, e = math.radians(azimuth), math.radians(elevation)
+    return np.array([math.sin(a) * math.cos(e), math.cos(a) * math.cos(e), math.sin(e)])
+
+
+def sun_lamp(name, direction, strength, color, angle):
+    """A Sun lamp whose +Z points toward the sun (it shines along its -Z)."""
+    from mathutils import Vector
+
+    data = bpy.data.lights.new(name, "SUN")
+    data.energy, data.color, data.angle = strength, color, angle
+    obj = link(bpy.data.objects.new(name, data))
+    obj.rotation_euler = Vector(direction).to_track_quat("Z", "Y").to_euler()
+    obj.location = (2.5, 2.0, 4.0)
+    return obj
+
+
+def keyframe_sun_day(obj, start, end, frames, every):
+    """Keys obj's rotation (a Sun lamp's +Z toward the sun) from (azimuth, elevation) `start`
+    at frame 1 to `end` at frame `frames`, linear in both angles, one key every `every` frames;
+    each Euler continues the previous one (no 360-degree jumps between keys). Sets the scene's
+    frame range to 1..frames."""
+    from mathutils import Vector
+
+    previous = None
+    for frame in sorted(set(range(1, frames + 1, every)) | {frames}):
+        t = (frame - 1) / (frames - 1)
+        azimuth = start[0] + t * (end[0] - start[0])
+        elevation = start[1] + t * (end[1] - start[1])
+        quat = Vector(sun_direction(azimuth, elevation)).to_track_quat("Z", "Y")
+        euler = quat.to_euler("XYZ") if previous is None else quat.to_euler("XYZ", previous)
+        obj.rotation_euler = euler
+        obj.keyframe_insert("rotation_euler", frame=frame)
+        previous = euler
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, frames
+    scene.frame_set(1)
 
 
 def render_settings(resolution=(320, 320)):
@@ -486,7 +543,15 @@ def make_window_room():
             quads.append((a, a + 1, a + 5, a + 4))  # counter-clockwise seen from +x
     mesh_object("west_wall", verts, quads, [wall])
     pane = [verts[5], verts[6], verts[10], verts[9]]
-    mesh_object("window", pane, [(0, 1, 2, 3)], [sky])
+    # The pane fills the hole: an opening (the sun passes through it) that emits sky light;
+    # it casts no shadow in Cycles either (Object > Visibility > Ray Visibility > Shadow).
+    window = mesh_object("window", pane, [(0, 1, 2, 3)], [sky])
+    window.hirad.is_opening = True
+    window.visible_shadow = False
+    sun = sun_lamp("Sun", sun_direction(SUN_LAMP_AZIMUTH, SUN_LAMP_ELEVATION),
+                   SUN_LAMP_STRENGTH, SUN_LAMP_COLOR, SUN_LAMP_ANGLE)
+    keyframe_sun_day(sun, (SUN_LAMP_AZIMUTH, SUN_LAMP_ELEVATION), SUN_DAY_END, SUN_DAY_FRAMES,
+                     SUN_DAY_KEY_EVERY)
     v, f = box_faces((3.6, 0.3, 0.0), (4.6, 0.8, 1.1))
     mesh_object("cabinet", v, f[:4] + f[5:], [cabinet])  # no bottom: it stands on the floor
     add_uv_map(floor_obj, planar_uvs(floor_obj, (0, 1), (0.0, 0.0), (sx, sy)))

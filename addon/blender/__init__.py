@@ -6,9 +6,9 @@ the reverse.
 unregister(); later parts of the add-on (update_lights, bake_lightmaps) add their module here.
 """
 
-from . import handlers, operators, ops_lightmaps, ops_lights, properties, ui
+from . import handlers, operators, ops_lightmaps, ops_lights, ops_sequence, properties, ui
 
-MODULES = [properties, operators, ui, handlers, ops_lights, ops_lightmaps]
+MODULES = [properties, operators, ui, handlers, ops_lights, ops_lightmaps, ops_sequence]
 
 
 def register():

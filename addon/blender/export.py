@@ -15,8 +15,13 @@ from .materials import MaterialReader
 AREA_LIGHT_SHAPES = {"SQUARE", "RECTANGLE", "DISK", "ELLIPSE"}
 
 
-def export_scene(context, depsgraph=None) -> scene_data.ExportedScene:
+def export_scene(context, depsgraph=None,
+                 area_lights_as_lights=False) -> scene_data.ExportedScene:
     """Reads the view layer of `context` into an ExportedScene (no checks beyond NaN).
+
+    area_lights_as_lights: every area light (of non-zero area, not a portal) becomes its
+    patch with zero emission, even at energy 0, for a caller that drives it as a solver light
+    (hirad.bake_sequence: `area_light_patch` gives its radiance at each frame).
 
     Raises scene_data.SceneError for non-finite coordinates; warnings (missing materials,
     unread shader nodes, ignored lights) are in the result's `warnings`.
@@ -36,13 +41,14 @@ def export_scene(context, depsgraph=None) -> scene_data.ExportedScene:
             continue
         matrix = np.array(instance.matrix_world, dtype=np.float64)
         if obj.type == "LIGHT":
-            if not _add_area_light(builder, obj, matrix):
+            if not _add_area_light(builder, obj, matrix, area_lights_as_lights) \
+                    and obj.data.type != "SUN":  # suns light through blender/sun.py
                 ignored_lights.add(obj.original.name)
             continue
         _add_mesh(builder, materials, mesh_cache, obj, matrix, instance.is_instance)
     if ignored_lights:
         names = ", ".join(sorted(ignored_lights)[:5])
-        builder.warnings.append(f"only area lights light a HiRad scene; ignored: {names}")
+        builder.warnings.append(f"only area and Sun lights light a HiRad scene; ignored: {names}")
     builder.warnings.extend(materials.warnings)
     return builder.build()
 
@@ -160,23 +166,27 @@ def _slot_materials(obj):
             for i, record in enumerate(props.preview_slots)]
 
 
-def _add_area_light(builder, obj, matrix) -> bool:
-    """One emitting patch for an area light; False if the light is not an area light."""
+def area_light_patch(obj, matrix):
+    """(polygon (n, 3) world points facing the light's -Z, radiance (3,) W sr^-1 m^-2) of an
+    area light object (evaluated or not) with world `matrix` (4, 4); radiance may be 0.
+    None for a portal or a light of zero area; False if `obj` is not an area light HiRad
+    reads."""
     light = obj.data
     if light.type != "AREA" or light.shape not in AREA_LIGHT_SHAPES:
         return False
     cycles = getattr(light, "cycles", None)
     if cycles is not None and getattr(cycles, "is_portal", False):
-        return True  # a portal guides sampling; it emits nothing
+        return None  # a portal guides sampling; it emits nothing
     shape, size_x, size_y = light.shape, float(light.size), float(light.size_y)
     area = scene_data.area_light_area(shape, size_x, size_y, matrix)
-    if light.energy <= 0.0 or area <= 0.0:
-        return True
+    if area <= 0.0:
+        return None
     color = np.array(light.color[:3], float)
     if getattr(light, "use_temperature", False):  # Blender 4.5+
         color *= np.array(light.temperature_color[:3], float)
     radiance = scene_data.area_light_radiance(
-        color, float(light.energy), area, exposure=float(getattr(light, "exposure", 0.0)),
+        color, max(float(light.energy), 0.0), area,
+        exposure=float(getattr(light, "exposure", 0.0)),
         normalize=bool(getattr(light, "normalize", True)))
     polygon = scene_data.transform_points(scene_data.area_light_polygon(shape, size_x, size_y),
                                           matrix)
@@ -186,8 +196,23 @@ def _add_area_light(builder, obj, matrix) -> bool:
     normal = scene_data.face_vector_areas(polygon, [count], indices)[0]
     if np.dot(normal, -matrix[:3, 2]) < 0.0:
         polygon = polygon[::-1].copy()
+    return polygon, radiance
+
+
+def _add_area_light(builder, obj, matrix, as_light=False) -> bool:
+    """One emitting patch for an area light; False if the light is not an area light.
+    as_light: the patch even at energy 0, with zero emission (see export_scene)."""
+    patch = area_light_patch(obj, matrix)
+    if patch is False:
+        return False
+    if patch is None or (obj.data.energy <= 0.0 and not as_light):
+        return True
+    polygon, radiance = patch
+    count = len(polygon)
+    indices = np.arange(count, dtype=np.int32)
+    emission = np.zeros((1, 3)) if as_light else radiance[None, :]
     source = FaceSource(name=obj.original.name, kind="AREA_LIGHT", matrix=matrix)
-    builder.add_chunk(source, polygon, [count], indices, np.zeros((1, 3)), radiance[None, :],
+    builder.add_chunk(source, polygon, [count], indices, np.zeros((1, 3)), emission,
                       np.array([-1], np.int32), np.full(count, -1, np.int32))
     return True
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import os
 from typing import List, Optional
 
 import bpy
@@ -40,6 +41,7 @@ import numpy as np
 from ..core import paint, scene_data, stencil
 from ..core.lightmap import srgb_decode
 from ..core.lights import FaceGeometry
+from . import sun
 from .export import mesh_counts, mesh_loop_triangles, read_mesh
 
 EMIT_ATTRIBUTE = "hirad_emit"
@@ -87,6 +89,8 @@ class PaintInputs:
         non-black paint, whose loop triangles `paint_lights` reads (only then: the live mode
         hashes far more often than it converts); depsgraph: the one the paint was read from
         (transient, like the whole PaintInputs).
+    suns: core.sun.SunLight list at the frame read (blender/sun.py); sun_options: its
+        raster settings (sun.sun_options); sun_openings: (F,) bool, the opening faces.
     masks, stencils: MaskInput, StencilInput lists; tolerance: the stencil distance in scene
         units. content_hash: the exported scene's (the solve's) hash. warnings: for the user.
     """
@@ -101,6 +105,9 @@ class PaintInputs:
     stencils: List[StencilInput]
     tolerance: float
     warnings: List[str] = dataclasses.field(default_factory=list)
+    suns: list = dataclasses.field(default_factory=list)
+    sun_options: tuple = ()
+    sun_openings: Optional[np.ndarray] = None
 
     def signature(self) -> str:
         """Hash of everything that sets the desired lights (the live mode compares it)."""
@@ -122,6 +129,9 @@ class PaintInputs:
             for polygon in item.polygons:
                 digest.update(np.asarray(polygon.shape, np.int64).tobytes())
                 digest.update(np.ascontiguousarray(polygon).tobytes())
+        if self.suns:
+            digest.update(sun.signature_bytes(self.suns, self.sun_options))
+            digest.update(np.ascontiguousarray(self.sun_openings).tobytes())
         return digest.hexdigest()
 
 
@@ -227,6 +237,66 @@ def _image_linear_rgb(name, image) -> np.ndarray:
     return np.ascontiguousarray(rgb)
 
 
+def mask_image_user(image):
+    """(frame_start, frame_offset, frame_duration, cyclic) of the Image User that shows an
+    image sequence: the first Image Texture node of a material that uses it; else file N at
+    scene frame N (start 1, offset 0, no end, not cyclic)."""
+    for material in bpy.data.materials:
+        tree = material.node_tree
+        for node in tree.nodes if tree is not None else ():
+            if node.type == "TEX_IMAGE" and node.image == image:
+                user = node.image_user
+                return (int(user.frame_start), int(user.frame_offset),
+                        int(user.frame_duration), bool(user.use_cyclic))
+    return 1, 0, MAX_SEQUENCE_FRAMES, False
+
+
+MAX_SEQUENCE_FRAMES = 1048574  # Blender's largest frame_duration
+_SEQUENCE_CACHE: dict = {}  # (path, mtime, colorspace) -> pixels, the last few frames read
+_SEQUENCE_CACHE_SIZE = 4
+
+
+def mask_pixels(name, image, frame) -> np.ndarray:
+    """(H, W, 3) float32 linear pixels of `name`'s mask image at scene frame `frame`.
+
+    A still image: its pixels. An image sequence (source 'SEQUENCE'): the file of the frame
+    its Image User shows at `frame` (mask_image_user, Blender's image-user rule), loaded for
+    the read and removed again, so a painted mask can be animated frame by frame. A movie:
+    PaintError (Blender gives Python no frame of a movie: render it as an image sequence).
+    """
+    if image.source == "MOVIE":
+        raise PaintError(f"object '{name}': the emission mask '{image.name}' is a movie, whose "
+                         f"frames HiRad cannot read: save it as an image sequence (one file "
+                         f"per frame) and use that")
+    if image.source != "SEQUENCE":
+        return _image_linear_rgb(name, image)
+    from ..core import sequence as core_sequence
+
+    start, offset, duration, cyclic = mask_image_user(image)
+    number = core_sequence.image_user_frame(frame, start, offset, max(duration, 1), cyclic)
+    try:
+        path = core_sequence.sequence_frame_path(
+            bpy.path.abspath(image.filepath, library=image.library), number)
+    except core_sequence.SequenceError as error:
+        raise PaintError(f"object '{name}': emission mask '{image.name}': {error}") from None
+    try:
+        key = (path, os.path.getmtime(path), image.colorspace_settings.name)
+    except OSError:
+        raise PaintError(f"object '{name}': emission mask '{image.name}' has no file for "
+                         f"frame {frame} (image frame {number}): '{path}' is missing") from None
+    if key not in _SEQUENCE_CACHE:
+        frame_image = bpy.data.images.load(path, check_existing=False)
+        try:
+            frame_image.colorspace_settings.name = image.colorspace_settings.name
+            pixels = _image_linear_rgb(name, frame_image)
+        finally:
+            bpy.data.images.remove(frame_image)
+        while len(_SEQUENCE_CACHE) >= _SEQUENCE_CACHE_SIZE:
+            _SEQUENCE_CACHE.pop(next(iter(_SEQUENCE_CACHE)))
+        _SEQUENCE_CACHE[key] = pixels
+    return _SEQUENCE_CACHE[key]
+
+
 def _check_paint(name, what, values):
     if np.isfinite(values).all() and (values.size == 0 or values.min() >= 0.0):
         return
@@ -290,7 +360,8 @@ def read_paint(context, exported: scene_data.ExportedScene, depsgraph=None) -> P
         mask_image = props.emit_mask
         if not want_colors and mask_image is None:
             continue
-        image = _image_linear_rgb(source.name, mask_image) if mask_image is not None else None
+        image = mask_pixels(source.name, mask_image, context.scene.frame_current) \
+            if mask_image is not None else None
         key = (source.name, source.kind == "MESH" and source.writable)
         arrays = read_cache.get(key)
         if arrays is None:
@@ -320,9 +391,12 @@ def read_paint(context, exported: scene_data.ExportedScene, depsgraph=None) -> P
             masks.append(MaskInput(chunk, source.name, image, uvs, float(props.emit_strength),
                                    mask_image.name, arrays["uv_map"]))
     stencils = read_stencils(context, depsgraph)
+    suns = sun.read_suns(context, depsgraph)
     return PaintInputs(content_hash(exported), corner_colors, face_strength, paint_objects,
                        triangle_sources, depsgraph, masks, stencils,
-                       stencil_tolerance(context.scene), warnings)
+                       stencil_tolerance(context.scene), warnings, suns=suns,
+                       sun_options=sun.sun_options(context.scene),
+                       sun_openings=sun.opening_faces(exported) if suns else None)
 
 
 def painted_triangles(inputs: PaintInputs, exported: scene_data.ExportedScene):
@@ -393,7 +467,8 @@ def read_stencils(context, depsgraph=None) -> List[StencilInput]:
 
 def paint_lights(inputs: PaintInputs, exported: scene_data.ExportedScene) -> list:
     """The desired lights (core.lights.DesiredLight) of what `read_paint` read, on `exported`'s
-    faces: vertex paint, then masks (object by object), then stencils."""
+    faces: vertex paint, then masks (object by object), then stencils, then the suns through
+    the openings (blender/sun.py, core/sun.py)."""
     lights = []
     if inputs.corner_colors is not None:
         geometry = scene_geometry(exported)
@@ -426,6 +501,9 @@ def paint_lights(inputs: PaintInputs, exported: scene_data.ExportedScene) -> lis
                                              np.array(emissions), tolerance=inputs.tolerance)
         except ValueError as error:
             raise PaintError(f"stencils ({', '.join(sorted(set(owners)))}): {error}") from error
+    if inputs.suns:
+        lights += sun.lights_for(inputs.suns, inputs.sun_options, exported,
+                                 scene_geometry(exported))
     return lights
 
 
@@ -443,9 +521,12 @@ def describe_face(exported: scene_data.ExportedScene, face: int) -> str:
 
 def has_painted_lights(context) -> bool:
     """True when a visible, exported mesh has non-black `hirad_emit` paint or mask pixels with
-    emit_strength > 0, or a visible stencil has a non-zero emission."""
+    emit_strength > 0, or a visible stencil has a non-zero emission, or a visible Sun lamp
+    shines (blender/sun.py)."""
     context.evaluated_depsgraph_get()  # syncs view_layer.objects with the collections
     view_layer = context.view_layer
+    if sun.has_sun(context):
+        return True
     for obj in view_layer.objects:
         if obj.type != "MESH" or not obj.visible_get(view_layer=view_layer):
             continue

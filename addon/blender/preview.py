@@ -13,6 +13,7 @@ import bpy
 from .bake import ATTRIBUTE
 
 MATERIAL_NAME = "HiRad Preview"
+SEQUENCE_MARK = "hirad_sequence_of"  # custom property of bake_sequence's materials
 
 
 def preview_material():
@@ -116,4 +117,8 @@ def disable(context) -> int:
     material = bpy.data.materials.get(MATERIAL_NAME)
     if material is not None and material.users == 0:
         bpy.data.materials.remove(material)
+    # hirad.bake_sequence's per-object image-sequence materials (ops_sequence.SEQUENCE_MARK)
+    for material in [m for m in bpy.data.materials if m.get(SEQUENCE_MARK) is not None]:
+        if material.users == 0:
+            bpy.data.materials.remove(material)
     return count

@@ -86,7 +86,9 @@ class HiRadObjectProperties(bpy.types.PropertyGroup):
     )
     is_opening: BoolProperty(
         name="Opening",
-        description="A window or door opening (used by a later feature)",
+        description="A window hole or skylight: the sun shines through it (it blocks no sun "
+        "and receives none). It stays in the solution with its material: black lets bounce "
+        "light escape, an Emission is sky light",
         default=False,
     )
     lightmap_resolution: IntProperty(
@@ -184,6 +186,13 @@ class HiRadSceneProperties(bpy.types.PropertyGroup):
                                     description="Also save an 8-bit PNG with the exposure")
     lightmap_exposure: FloatProperty(name="Exposure", default=0.0, soft_min=-10.0,
                                      soft_max=10.0, description="PNG exposure in stops")
+    sun_texel_size: FloatProperty(name="Sun Texel Size", default=0.0, min=0.0, precision=4,
+                                  description="Texel side of the sun masks, in scene units; "
+                                  "0 = the square root of Min Area (the finest elements). At "
+                                  "most 256 texels along a face's side")
+    sun_supersample: IntProperty(name="Sun Supersampling", default=2, min=1, max=16,
+                                 description="Rays along a sun-mask texel's side (its square "
+                                 "per texel): smoother sun-patch edges")
     preview_active: BoolProperty(name="Preview Active", default=False, options={"HIDDEN"})
     preview_color_type: StringProperty(name="Viewport Color Before Preview", default="",
                                        options={"HIDDEN"})

@@ -3,7 +3,7 @@
 import bpy
 
 from ..core.settings import UpdateMethod
-from . import operators, ops_lights, session
+from . import operators, ops_lights, ops_sequence, session
 
 
 class HiRadPanel:
@@ -69,6 +69,8 @@ class VIEW3D_PT_hirad_settings(HiRadPanel, bpy.types.Panel):
         layout.prop(props, "threads")
         layout.prop(props, "seed")
         layout.prop(props, "update_method")
+        layout.prop(props, "sun_texel_size")  # Sun lamps through openings (blender/sun.py)
+        layout.prop(props, "sun_supersample")
 
 
 class VIEW3D_PT_hirad_lightmaps(HiRadPanel, bpy.types.Panel):
@@ -131,6 +133,17 @@ class VIEW3D_PT_hirad_paint(HiRadPanel, bpy.types.Panel):
         ops_lights.draw_paint_panel(self.layout, context)
 
 
+class VIEW3D_PT_hirad_sequence(HiRadPanel, bpy.types.Panel):
+    """Sequences: hirad.bake_sequence over the scene's frame range (ops_sequence)."""
+
+    bl_label = "Sequence"
+    bl_parent_id = "VIEW3D_PT_hirad"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        ops_sequence.draw_sequence_panel(self.layout, context)
+
+
 class VIEW3D_PT_hirad_object(HiRadPanel, bpy.types.Panel):
     bl_label = "Object"
     bl_parent_id = "VIEW3D_PT_hirad"
@@ -160,7 +173,8 @@ class VIEW3D_PT_hirad_object(HiRadPanel, bpy.types.Panel):
 
 
 CLASSES = (VIEW3D_PT_hirad, VIEW3D_PT_hirad_settings, VIEW3D_PT_hirad_lightmaps,
-           VIEW3D_PT_hirad_stats, VIEW3D_PT_hirad_paint, VIEW3D_PT_hirad_object)
+           VIEW3D_PT_hirad_stats, VIEW3D_PT_hirad_paint, VIEW3D_PT_hirad_sequence,
+           VIEW3D_PT_hirad_object)
 
 
 def register():

@@ -145,3 +145,55 @@ def test_nothing_to_light_exits_non_zero(tmp_path):
 def test_missing_out_is_a_usage_error():
     code, _, stderr = run_cli(SAMPLE, "--method", "ar")
     assert code == 2 and "--out" in stderr
+
+
+# --- sequences: --frames / --sequence (issue 5) ----------------------------------------------
+
+
+def animated_blend(tmp_path):
+    """test_sequence's animated room (keyframed lamp energy, moving stencil, frames 1-4),
+    saved as a .blend for the command line."""
+    from test_sequence import animated_room
+
+    animated_room()  # in the fresh scene of conftest's fixture
+    path = str(tmp_path / "animated.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    return path
+
+
+def test_frame_chunks_write_the_files_of_one_run(tmp_path):
+    # A farm: the scene's whole range in one run (--sequence) against two chunks, the second
+    # on one thread (farm machines differ; results do not depend on the thread count).
+    blend = animated_blend(tmp_path)
+    one, chunks = tmp_path / "one", tmp_path / "chunks"
+    common = ("--method", "ar", "--target", "lightmaps", "--resolution", 32)
+    code, stdout, stderr = run_cli(blend, "--sequence", "--out", one, *common)
+    assert code == 0, stderr
+    assert "updates (ar, 3)" in table(stdout)
+    code, _, stderr = run_cli(blend, "--frames", "1:2", "--out", chunks, *common)
+    assert code == 0, stderr
+    code, stdout, stderr = run_cli(blend, "--frames", "3:4", "--sequence-start", 1,
+                                   "--out", chunks, "--threads", 1, *common)
+    assert code == 0, stderr
+    stats = json.loads((chunks / "hirad_stats.json").read_text())
+    assert [(f["frame"], f["written"]) for f in stats["per_frame"]] == \
+        [(1, False), (2, False), (3, True), (4, True)]
+    assert stats["frames"] == "3:4:1" and stats["sequence_start"] == 1
+    names = sorted(os.listdir(one / "Room"))
+    assert names == ["0001.exr", "0002.exr", "0003.exr", "0004.exr"]
+    assert sorted(os.listdir(chunks / "Room")) == names
+    for name in names:
+        assert (one / "Room" / name).read_bytes() == (chunks / "Room" / name).read_bytes()
+    single = json.loads((one / "hirad_stats.json").read_text())
+    assert [f["full_solve"] for f in single["per_frame"]] == [True, False, False, False]
+
+
+def test_bad_frames_exit_non_zero(tmp_path):
+    blend = animated_blend(tmp_path)
+    code, _, stderr = run_cli(blend, "--frames", "4:1", "--out", tmp_path / "out")
+    assert code == 1 and "frames: frame end 1 is before frame start 4" in stderr
+    code, _, stderr = run_cli(blend, "--frames", "2:4:2", "--sequence-start", 1,
+                              "--out", tmp_path / "out")
+    assert code == 1 and "frame 2 is not a frame of the sequence" in stderr
+    code, _, stderr = run_cli(blend, "--sequence-start", 1, "--out", tmp_path / "out")
+    assert code == 2 and "--sequence-start needs --frames" in stderr

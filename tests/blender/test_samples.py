@@ -120,6 +120,23 @@ def solver_light_integral(result):
     return per_face.sum(axis=0), per_face
 
 
+def sun_integral(result):
+    """(3,) the radiance integral the sun's lights ask for (window_room's Sun through its
+    window, blender/sun.py): over each sunlit face, the mean of its mask x the face's area x
+    the light's emission (the masks span the face's bounding rectangle in its own frame, which
+    is the face itself for the samples' rectangles, checked)."""
+    from hirad.blender import sun as blender_sun
+
+    total = np.zeros(3)
+    lights = blender_sun.sun_lights(bpy.context, result.exported)
+    scene = blender_sun.sun_scene(result.exported)
+    for light in lights:
+        area = scene.geometry.area[light.face]
+        assert np.prod(scene.frame_size[light.face]) == pytest.approx(area, rel=1e-9)
+        total += light.mask.mean() * area * light.emission
+    return total
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_sample_opens_exports_and_solves(name):
     props = open_sample(name)
@@ -222,6 +239,7 @@ def test_sample_paint_emits_what_was_painted(name, objects):
     assert bpy.ops.hirad.update_lights(method="AR") == {"FINISHED"}
     result = SESSION.result
     expected = sum(painted_integral(bpy.data.objects[o]) for o in objects)
+    expected = expected + sun_integral(result)
     total, _ = solver_light_integral(result)
     print(f"\n{name}: {len(result.solver.lights())} lights, integral {total}, expected "
           f"{expected}; update {result.stats.get('last_update_seconds', float('nan')):.3f} s")
