@@ -189,9 +189,9 @@ bool ArJournal::changed() const {
     return false;
 }
 
-ArJournal beginJournal(const SolverState& s, int light) {
+ArJournal beginJournal(const SolverState& s, const std::vector<int>& lights) {
     ArJournal j;
-    j.light = light;
+    j.lights = lights;
     j.elementsBefore = static_cast<int>(s.elements.size());
     j.saved.assign(s.elements.size(), 0);
     j.oldLinks.resize(s.elements.size());

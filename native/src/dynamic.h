@@ -46,9 +46,10 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
                       const std::vector<LightRecord>& lights);
 
 // Mesh folding (Shaw 1997, "Hierarchical radiosity for dynamic
-// environments"): an empty journal for AR light `light` on the current mesh;
-// point s.journal at it while the light's refinement runs.
-ArJournal beginJournal(const SolverState& s, int light);
+// environments"): an empty journal for the AR lights `lights` (the ones an
+// update adds) on the current mesh; point s.journal at it while their
+// refinement runs.
+ArJournal beginJournal(const SolverState& s, const std::vector<int>& lights);
 
 // Puts the mesh back as it was when journal j began: the old receivers' link
 // lists, the element prefix, leaves for the nodes split since; the faces

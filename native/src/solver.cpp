@@ -152,6 +152,12 @@ struct Solver::Impl {
         }
         return false;
     }
+    bool hasAnyLight(const std::vector<int>& ids) const {
+        for (int id : ids) {
+            if (hasLight(id)) return true;
+        }
+        return false;
+    }
     std::unique_ptr<SolverState> state;
     std::unique_ptr<Reconstruction> reconstruction;
     SolverStats emptyStats;
@@ -335,12 +341,13 @@ std::vector<LightInfo> Solver::lights() const {
 
 // Applies impl_->lights (already changed) to the solution by `method`: the
 // lights on `faces` changed; `refined` are the lights added or changed (AR
-// refines their quadtrees first); `removed` says whether a light went (its
-// AR refinement may fold); `foldable` is the id of the one light added, when
-// that is the whole edit (its refinement can be folded later), else -1.
+// refines their quadtrees first); `removed` says whether a light went (the
+// AR refinement of lights now all gone may fold); `foldable` are the ids of
+// the lights added, when nothing else was refined (their refinement can be
+// folded once they are all gone), else empty.
 void Solver::applyLightUpdate(const std::vector<int>& faces,
                               const std::vector<const LightRecord*>& refined, UpdateMethod method,
-                              bool removed, int foldable) {
+                              bool removed, const std::vector<int>& foldable) {
     const auto start = Clock::now();
     const std::int64_t elementsBefore =
         impl_->state ? static_cast<std::int64_t>(impl_->state->elements.size()) : 0;
@@ -357,7 +364,7 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
         bool folded = false;
         if (removed && impl_->foldOnRemove) {
             // The latest AR lights first, while they are gone.
-            while (!impl_->journals.empty() && !impl_->hasLight(impl_->journals.back().light)) {
+            while (!impl_->journals.empty() && !impl_->hasAnyLight(impl_->journals.back().lights)) {
                 foldJournal(st, impl_->journals.back(), impl_->lights);
                 impl_->journals.pop_back();
                 folded = true;
@@ -375,9 +382,9 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
         incrementalSolve(st, arena, faces, ar, impl_->refineReceivers, impl_->lights);
         st.journal = nullptr;
         if (ar && (st.elements.size() > elementsAtStart || journal.changed())) {
-            // One added light's refinement can be folded later; any other
-            // refinement cannot, and it pins what came before it.
-            if (foldable >= 0 && impl_->foldOnRemove) {
+            // The added lights' refinement can be folded once they are all
+            // gone; a changed light's cannot, and it pins what came before.
+            if (!foldable.empty() && impl_->foldOnRemove) {
                 impl_->journals.push_back(std::move(journal));
             } else {
                 impl_->journals.clear();
@@ -543,7 +550,8 @@ std::vector<int> Solver::editLightsAs(const LightEdits& edits, UpdateMethod meth
             std::find(changedIds.begin(), changedIds.end(), l.id) != changedIds.end();
         if (isNew || isChanged) refined.push_back(&l);
     }
-    const int foldable = single && ids.size() == 1 ? ids.front() : -1;
+    // Only new lights refined: their refinement can fold later.
+    const std::vector<int> foldable = changedIds.empty() ? ids : std::vector<int>{};
     applyLightUpdate(faces, refined, method, !removeAt.empty(), foldable);
     return ids;
 }

@@ -40,11 +40,12 @@ constexpr std::uint8_t kRefineReceiverOnly = 1;  // links may split their receiv
 constexpr std::uint8_t kRefineBoth = 2;
 
 // AR's undo record (mesh folding, after Shaw 1997): what the refinement for
-// one AR light changed, so that removing the light puts the mesh back as it
-// was. Elements are only ever appended, so the old mesh is a prefix; the
-// link lists of old receivers that changed are kept whole.
+// the lights one AR update added changed, so that once they are all removed
+// the mesh goes back as it was. Elements are only ever appended, so the old
+// mesh is a prefix; the link lists of old receivers that changed are kept
+// whole.
 struct ArJournal {
-    int light = -1;
+    std::vector<int> lights;  // the ids the update added
     int elementsBefore = 0;
     std::vector<std::uint8_t> saved;          // per old element: its list is kept below
     std::vector<std::vector<Link>> oldLinks;  // per old element, when saved

@@ -290,6 +290,39 @@ def test_fold_on_remove_restores_the_mesh():
     assert np.abs(folded["radiosity"] - base["radiosity"]).max() < 1e-3 * top
 
 
+def test_batch_replace_folds_the_lights_it_removes():
+    # A sequence frame swaps lights in one edit_lights call: the removed lights' refinement
+    # folds first, then the new lights refine (and fold in turn once all of them are gone),
+    # so the mesh does not grow frame after frame. The swap's elements are the ones adding
+    # the new lights to the base gives; its links nearly so, since the oracle sees the light
+    # face's radiosity as the previous frame left it.
+    scene, face = cornell()
+    s = solved(scene)
+    base_mesh = mesh_size(s)
+    quads = [BACK_QUAD + np.array([dx, 0.0, 0.0]) for dx in (-60.0, 0.0, 60.0)]
+    ids = s.edit_lights(add=[dict(face=face["back_wall"], polygon=quads[0], emission=LIGHT),
+                             dict(face=face["right_wall"], polygon=SIDE_PENTAGON,
+                                  emission=LIGHT)], method="ar")
+    for q in quads[1:]:
+        ids = s.edit_lights(remove=ids, add=[
+            dict(face=face["back_wall"], polygon=q, emission=LIGHT),
+            dict(face=face["right_wall"], polygon=SIDE_PENTAGON, emission=LIGHT)],
+            method="ar")
+    swapped = mesh_size(s)
+    fresh = solved(scene)
+    fresh.edit_lights(add=[dict(face=face["back_wall"], polygon=quads[-1], emission=LIGHT),
+                           dict(face=face["right_wall"], polygon=SIDE_PENTAGON,
+                                emission=LIGHT)], method="ar")
+    print("three swaps vs one add: (elements, links)", swapped, mesh_size(fresh))
+    assert swapped[0] == mesh_size(fresh)[0]
+    assert abs(swapped[1] - mesh_size(fresh)[1]) < 0.02 * mesh_size(fresh)[1]
+    err = face_error(s.face_radiosity(), fresh.face_radiosity(), face_areas(s, scene))
+    print("three swaps vs one add", err)
+    assert err < 0.01  # measured 0.40%: two AR solutions of the same lights (AR vs naive: 2%)
+    s.edit_lights(remove=ids, method="ar")
+    assert mesh_size(s) == base_mesh
+
+
 def test_fold_off_keeps_the_refinement():
     scene, face = cornell()
     s = solved(scene)

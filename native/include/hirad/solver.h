@@ -190,7 +190,7 @@ class Solver {
     std::unique_ptr<Impl> impl_;
     void applyLightUpdate(const std::vector<int>& faces,
                           const std::vector<const struct LightRecord*>& refined,
-                          UpdateMethod method, bool removed, int foldable);
+                          UpdateMethod method, bool removed, const std::vector<int>& foldable);
     struct LightRecord makeLight(const NewLight& light, int id, const std::string& what) const;
     std::vector<int> editLightsAs(const LightEdits& edits, UpdateMethod method,
                                   const std::string& call);
