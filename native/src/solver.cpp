@@ -343,8 +343,8 @@ std::vector<LightInfo> Solver::lights() const {
 // lights on `faces` changed; `refined` are the lights added or changed (AR
 // refines their quadtrees first); `removed` says whether a light went (the
 // AR refinement of lights now all gone may fold); `foldable` are the ids of
-// the lights added, when nothing else was refined (their refinement can be
-// folded once they are all gone), else empty.
+// the lights added or changed (their refinement folds once they are all
+// gone).
 void Solver::applyLightUpdate(const std::vector<int>& faces,
                               const std::vector<const LightRecord*>& refined, UpdateMethod method,
                               bool removed, const std::vector<int>& foldable) {
@@ -382,8 +382,7 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
         incrementalSolve(st, arena, faces, ar, impl_->refineReceivers, impl_->lights);
         st.journal = nullptr;
         if (ar && (st.elements.size() > elementsAtStart || journal.changed())) {
-            // The added lights' refinement can be folded once they are all
-            // gone; a changed light's cannot, and it pins what came before.
+            // Foldable once the lights it refined for are all gone.
             if (!foldable.empty() && impl_->foldOnRemove) {
                 impl_->journals.push_back(std::move(journal));
             } else {
@@ -550,8 +549,10 @@ std::vector<int> Solver::editLightsAs(const LightEdits& edits, UpdateMethod meth
             std::find(changedIds.begin(), changedIds.end(), l.id) != changedIds.end();
         if (isNew || isChanged) refined.push_back(&l);
     }
-    // Only new lights refined: their refinement can fold later.
-    const std::vector<int> foldable = changedIds.empty() ? ids : std::vector<int>{};
+    // The added and changed lights' refinement folds once they are all gone
+    // (a changed light's older refinement sits in an earlier journal).
+    std::vector<int> foldable = ids;
+    foldable.insert(foldable.end(), changedIds.begin(), changedIds.end());
     applyLightUpdate(faces, refined, method, !removeAt.empty(), foldable);
     return ids;
 }

@@ -336,17 +336,27 @@ def test_fold_off_keeps_the_refinement():
     assert err < 5e-3
 
 
-def test_ar_change_pins_the_refinement_before_it():
-    # An AR emission change refines again and cannot be undone by removing one light:
-    # after it, removals keep the mesh.
+def test_ar_change_folds_with_its_light():
+    # An AR emission change refines again, in a journal of its own above the light's first
+    # one: removing the light folds both, back to the base mesh. A change of another light
+    # stacked in between keeps them until that light goes too.
     scene, face = cornell()
     s = solved(scene)
+    base_mesh = mesh_size(s)
     a = s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="ar")
     s.set_light_emission(a, 4 * LIGHT, method="ar")
-    changed = mesh_size(s)
     assert s.stats()["links_added"] > 0  # the brighter light refined further
     s.remove_light(a, method="ar")
-    assert mesh_size(s) == changed
+    assert mesh_size(s) == base_mesh
+    a = s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="ar")
+    b = s.add_light(face["right_wall"], SIDE_PENTAGON, LIGHT, method="ar")
+    s.set_light_emission(a, 4 * LIGHT, method="ar")  # journals: a, b, a again
+    with_all = mesh_size(s)
+    s.remove_light(a, method="fe")
+    assert mesh_size(s)[1] < with_all[1]  # the change's links folded, a's first refinement stays
+    assert mesh_size(s)[0] > base_mesh[0]
+    s.remove_light(b, method="fe")
+    assert mesh_size(s) == base_mesh
 
 
 def test_edit_lights_batch_equals_one_by_one():
