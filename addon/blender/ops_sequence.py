@@ -593,6 +593,11 @@ class SequenceBake:
             job = session.SolveJob(exported, self.settings, self.context.scene.name)
         except ValueError as error:  # the module names the face, vertex or setting
             raise SceneError(f"the solver rejected the scene: {error}") from error
+        # Frame after frame the lights move a little: AR keeps the refinement it made for
+        # the previous frames and refines only where the light went (folding it back on
+        # every swap and refining again cost 2-3x per frame in bench_sequence, with larger
+        # errors). The mesh grows along the lights' path, bounded by it.
+        job.solver.set_fold_on_remove(False)
         return job.solver
 
     def _write(self, frame, solver):
