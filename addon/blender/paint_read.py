@@ -261,19 +261,18 @@ def mask_pixels(name, image, frame) -> np.ndarray:
 
     A still image: its pixels. An image sequence (source 'SEQUENCE'): the file of the frame
     its Image User shows at `frame` (mask_image_user, Blender's image-user rule), loaded for
-    the read and removed again, so a painted mask can be animated frame by frame. A movie:
-    PaintError (Blender gives Python no frame of a movie: render it as an image sequence).
+    the read and removed again, so a painted mask can be animated frame by frame. A movie
+    (source 'MOVIE'): the same frame of the movie, read through a private scene's sequencer
+    (movie_frame_pixels).
     """
-    if image.source == "MOVIE":
-        raise PaintError(f"object '{name}': the emission mask '{image.name}' is a movie, whose "
-                         f"frames HiRad cannot read: save it as an image sequence (one file "
-                         f"per frame) and use that")
-    if image.source != "SEQUENCE":
+    if image.source not in ("SEQUENCE", "MOVIE"):
         return _image_linear_rgb(name, image)
     from ..core import sequence as core_sequence
 
     start, offset, duration, cyclic = mask_image_user(image)
     number = core_sequence.image_user_frame(frame, start, offset, max(duration, 1), cyclic)
+    if image.source == "MOVIE":
+        return movie_frame_pixels(name, image, number)
     try:
         path = core_sequence.sequence_frame_path(
             bpy.path.abspath(image.filepath, library=image.library), number)
@@ -295,6 +294,59 @@ def mask_pixels(name, image, frame) -> np.ndarray:
             _SEQUENCE_CACHE.pop(next(iter(_SEQUENCE_CACHE)))
         _SEQUENCE_CACHE[key] = pixels
     return _SEQUENCE_CACHE[key]
+
+
+def movie_frame_pixels(name, image, number) -> np.ndarray:
+    """(H, W, 3) float32 linear pixels of frame `number` (1 = the first) of a movie image.
+
+    Blender gives Python the pixels of a movie's frame only through a render: a private scene
+    (removed again) shows the movie as a sequencer strip in the image's colour space; the
+    frame's render result goes through an OpenEXR file in a temporary folder (float, linear)
+    and is read back. Cached like image-sequence frames."""
+    path = bpy.path.abspath(image.filepath, library=image.library)
+    try:
+        key = (path, os.path.getmtime(path), image.colorspace_settings.name, number)
+    except OSError:
+        raise PaintError(f"object '{name}': emission mask '{image.name}': the movie file "
+                         f"'{path}' is missing") from None
+    if key in _SEQUENCE_CACHE:
+        return _SEQUENCE_CACHE[key]
+    import tempfile
+
+    scene = bpy.data.scenes.new("hirad_movie_reader")
+    frame_image = None
+    try:
+        editor = scene.sequence_editor_create()
+        strip = editor.sequences.new_movie("hirad_movie", path, 1, 1)
+        strip.colorspace_settings.name = image.colorspace_settings.name
+        if strip.frame_final_duration < 1 or not strip.elements:
+            raise PaintError(f"object '{name}': emission mask '{image.name}': Blender reads no "
+                             f"frames from the movie '{path}'")
+        width, height = strip.elements[0].orig_width, strip.elements[0].orig_height
+        render = scene.render
+        render.resolution_x, render.resolution_y = max(width, 1), max(height, 1)
+        render.resolution_percentage = 100
+        render.use_sequencer, render.use_compositing = True, False
+        render.image_settings.file_format = "OPEN_EXR"
+        render.image_settings.color_depth = "32"
+        scene.view_settings.view_transform = "Standard"
+        scene.frame_current = min(max(int(number), 1), strip.frame_final_duration)
+        with bpy.context.temp_override(scene=scene):
+            bpy.ops.render.render()
+        with tempfile.TemporaryDirectory(prefix="hirad-movie-") as folder:
+            exr = os.path.join(folder, "frame.exr")
+            bpy.data.images["Render Result"].save_render(exr, scene=scene)
+            frame_image = bpy.data.images.load(exr, check_existing=False)
+            frame_image.colorspace_settings.name = "Linear"
+            pixels = _image_linear_rgb(name, frame_image)
+    finally:
+        if frame_image is not None:
+            bpy.data.images.remove(frame_image)
+        bpy.data.scenes.remove(scene)
+    while len(_SEQUENCE_CACHE) >= _SEQUENCE_CACHE_SIZE:
+        _SEQUENCE_CACHE.pop(next(iter(_SEQUENCE_CACHE)))
+    _SEQUENCE_CACHE[key] = pixels
+    return pixels
 
 
 def _check_paint(name, what, values):

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from hirad.blender import lightmaps, ops_sequence, paint_read
 from hirad.core import scene_data
+from hirad.core.lightmap import srgb_decode
 from hirad.core import sequence as core_sequence
 
 import scenes
@@ -379,10 +380,67 @@ def test_mask_image_sequence_reads_the_frame_file(tmp_path):
     node.image_user.frame_start, node.image_user.frame_offset = 10, 1
     np.testing.assert_allclose(paint_read.mask_pixels("Wall", image, 10), frames[2], rtol=1e-3,
                                atol=1e-6)
-    movie = bpy.data.images.new("movie", 4, 4)
-    movie.source = "MOVIE"
-    with pytest.raises(paint_read.PaintError, match="is a movie"):
-        paint_read.mask_pixels("Wall", movie, 1)
+
+
+def write_png_movie(tmp_path, frames):
+    """A lossless movie (QuickTime, PNG codec, through a scratch scene's sequencer) of the
+    byte images frames[k] (H, W, 3) in [0, 1], k = 1..n; returns its path."""
+    scene = bpy.data.scenes.new("movie_writer")
+    names = []
+    for k, rgb in frames.items():
+        image = scenes.image_from_rgb(f"frame{k}", rgb, float_buffer=False)
+        image.filepath_raw = os.path.join(str(tmp_path), f"frame_{k:04d}.png")
+        image.file_format = "PNG"
+        image.save()
+        names.append(os.path.basename(image.filepath_raw))
+        bpy.data.images.remove(image)
+    strip = scene.sequence_editor_create().sequences.new_image(
+        "frames", os.path.join(str(tmp_path), names[0]), 1, 1)
+    for n in names[1:]:
+        strip.elements.append(n)
+    height, width = next(iter(frames.values())).shape[:2]
+    r = scene.render
+    r.resolution_x, r.resolution_y, r.resolution_percentage = width, height, 100
+    scene.frame_start, scene.frame_end = 1, len(frames)
+    r.use_sequencer = True
+    r.dither_intensity = 0.0  # the bytes as painted
+    scene.view_settings.view_transform = "Standard"
+    r.image_settings.file_format = "FFMPEG"
+    r.ffmpeg.format, r.ffmpeg.codec = "QUICKTIME", "PNG"
+    r.filepath = os.path.join(str(tmp_path), "mask_")
+    with bpy.context.temp_override(scene=scene):
+        bpy.ops.render.render(animation=True)
+    bpy.data.scenes.remove(scene)
+    movies = [f for f in os.listdir(str(tmp_path)) if f.startswith("mask_")]
+    assert len(movies) == 1
+    return os.path.join(str(tmp_path), movies[0])
+
+
+def test_mask_movie_reads_the_frame(tmp_path):
+    # A movie of three frames, a bright band moving right (byte values 0.5: linear 0.214 once
+    # decoded from sRGB, as a still byte mask reads): frame N of the scene shows movie frame N
+    # without an Image Texture node, and the node's Image User shifts it (Blender's rule).
+    frames = {}
+    for k in (1, 2, 3):
+        rgb = np.zeros((32, 64, 3), np.float32)  # ffmpeg wants more than a few pixels
+        rgb[:, 16 * (k - 1):16 * k + 8] = 0.5
+        frames[k] = rgb
+    movie = bpy.data.images.load(write_png_movie(tmp_path, frames))
+    assert movie.source == "MOVIE" and movie.frame_duration == 3
+    linear = {k: srgb_decode(rgb) for k, rgb in frames.items()}
+    for k in (1, 2, 3):
+        pixels = paint_read.mask_pixels("Wall", movie, k)
+        assert pixels.shape == (32, 64, 3)
+        np.testing.assert_allclose(pixels, linear[k], rtol=0, atol=2e-3)
+    material = bpy.data.materials.new("MovieShown")
+    material.use_nodes = True
+    node = material.node_tree.nodes.new("ShaderNodeTexImage")
+    node.image = movie
+    node.image_user.frame_start, node.image_user.frame_duration = 10, 3
+    np.testing.assert_allclose(paint_read.mask_pixels("Wall", movie, 11), linear[2], rtol=0,
+                               atol=2e-3)
+    # The reader's scratch scene is gone again.
+    assert not any(s.name.startswith("hirad_movie_reader") for s in bpy.data.scenes)
 
 
 MODAL_DRIVER = r"""
