@@ -244,6 +244,47 @@ void Reconstruction::refreshValues(tbb::task_arena& arena) {
     });
 }
 
+namespace {
+
+// (u, v) of x in a planar quad's bilinear map p0 + u (p1 - p0) + v (p3 - p0)
+// + u v (p0 - p1 + p2 - p3), the one elementPoint uses (Quilez's inverse,
+// in the quad's plane). False when x is too far off the quad to tell.
+bool inverseBilinear(const Element& e, const Vec3& x, double& u, double& v) {
+    const Vec3* p = e.corners;
+    const Vec3 ax = (p[1] - p[0]).normalized(), ay = e.normal.cross(ax);
+    auto flat = [&](const Vec3& q) {
+        return Eigen::Vector2d((q - p[0]).dot(ax), (q - p[0]).dot(ay));
+    };
+    const Eigen::Vector2d b = flat(p[1]), c = flat(p[2]), d = flat(p[3]), h = flat(x);
+    const Eigen::Vector2d ev = b, fv = d, gv = c - b - d;  // a = 0
+    auto cross2 = [](const Eigen::Vector2d& m, const Eigen::Vector2d& n) {
+        return m.x() * n.y() - m.y() * n.x();
+    };
+    const double k2 = cross2(gv, fv), k1 = cross2(ev, fv) + cross2(h, gv), k0 = cross2(h, ev);
+    const double scale = std::abs(cross2(ev, fv));
+    auto uOf = [&](double vv) {
+        const Eigen::Vector2d dir = ev + gv * vv;
+        const double n2 = dir.squaredNorm();
+        return n2 > 0 ? (h - fv * vv).dot(dir) / n2 : 0.5;
+    };
+    if (!(scale > 0)) return false;
+    if (std::abs(k2) <= 1e-12 * scale) {  // a parallelogram (or a trapezoid's edge pair)
+        if (k1 == 0) return false;
+        v = -k0 / k1;
+    } else {
+        const double w = k1 * k1 - 4 * k0 * k2;
+        if (w < 0) return false;
+        const double r = std::sqrt(w);
+        const double v1 = (-k1 - r) / (2 * k2), v2 = (-k1 + r) / (2 * k2);
+        // The root inside [0, 1] (the other lies where the map folds over).
+        v = std::abs(v1 - 0.5) <= std::abs(v2 - 0.5) ? v1 : v2;
+    }
+    u = uOf(v);
+    return std::isfinite(u) && std::isfinite(v);
+}
+
+}  // namespace
+
 int Reconstruction::locateLeaf(int face, const Vec3& x) const {
     const int first = st_.faceFirstRoot[face], count = st_.faceNumRoots[face];
     int best = first;
@@ -257,15 +298,62 @@ int Reconstruction::locateLeaf(int face, const Vec3& x) const {
             best = r;
         }
     }
+    // Down the quadtree by x's parametric coordinates in the root: children
+    // are the (u, v) quarters of a quad (elementPoint's map restricted to
+    // each) and the corner and middle triangles of a triangle's barycentric
+    // split, so each level is a comparison, not a geometric test.
+    const Element& root = st_.elements[best];
     int e = best;
+    if (root.numCorners == 4) {
+        double u, v;
+        if (inverseBilinear(root, x, u, v)) {
+            u = std::clamp(u, 0.0, 1.0), v = std::clamp(v, 0.0, 1.0);
+            while (!st_.elements[e].leaf()) {
+                // Children 0..3 hold the quarters at corners 0..3 (childCorners).
+                const bool right = u >= 0.5, up = v >= 0.5;
+                const int k = up ? (right ? 2 : 3) : (right ? 1 : 0);
+                e = st_.elements[e].firstChild + k;
+                u = right ? 2 * u - 1 : 2 * u;
+                v = up ? 2 * v - 1 : 2 * v;
+            }
+            return e;
+        }
+    } else {
+        const Vec3* p = root.corners;
+        const double twice = (p[1] - p[0]).cross(p[2] - p[0]).dot(root.normal);
+        if (twice > 0) {
+            double l[3] = {(p[1] - x).cross(p[2] - x).dot(root.normal) / twice,
+                           (p[2] - x).cross(p[0] - x).dot(root.normal) / twice, 0};
+            l[0] = std::max(l[0], 0.0), l[1] = std::max(l[1], 0.0);
+            l[2] = std::max(1 - l[0] - l[1], 0.0);
+            const double sum = l[0] + l[1] + l[2];
+            for (double& c : l) c /= sum;
+            while (!st_.elements[e].leaf()) {
+                // Children: the triangles at corners 0, 1, 2, then the middle one.
+                int k = 3;
+                for (int j = 0; j < 3; ++j) {
+                    if (l[j] > 0.5) k = j;
+                }
+                e = st_.elements[e].firstChild + k;
+                if (k < 3) {
+                    for (int j = 0; j < 3; ++j) l[j] = j == k ? 2 * l[j] - 1 : 2 * l[j];
+                } else {
+                    const double a = 1 - 2 * l[2], b = 1 - 2 * l[0], c = 1 - 2 * l[1];
+                    l[0] = a, l[1] = b, l[2] = c;
+                }
+            }
+            return e;
+        }
+    }
+    // A degenerate root: the child x is most inside of, level by level.
     while (!st_.elements[e].leaf()) {
         const int c0 = st_.elements[e].firstChild;
         int pick = c0;
         double ps = -std::numeric_limits<double>::infinity();
         for (int c = c0; c < c0 + 4; ++c) {
-            const double s = insideScore(st_.elements[c], x);
-            if (s > ps) {
-                ps = s;
+            const double sc = insideScore(st_.elements[c], x);
+            if (sc > ps) {
+                ps = sc;
                 pick = c;
             }
         }

@@ -7,6 +7,7 @@
 
 #include <array>
 #include <cmath>
+#include <random>
 #include <vector>
 
 #include "patches.h"
@@ -98,6 +99,52 @@ TEST(Reconstruction, UpdateAfterSplitsEqualsRebuild) {
         }
     }
     EXPECT_EQ(compared, 3 * 41 * 41);
+}
+
+TEST(Reconstruction, LocateLeafFindsTheLeafHoldingThePoint) {
+    // locateLeaf descends by the point's parametric coordinates in its root: on a
+    // trapezoid (no parallelogram: its bilinear map is not affine) and a triangle, split
+    // unevenly, the leaf it finds holds the point, as a search over all the face's leaves
+    // by insideScore (the geometric test) finds.
+    Scene scene;
+    const std::vector<Vec3> v = {{0, 0, 0}, {3, 0, 0},   {2.2, 1.5, 0}, {0.4, 1, 0},
+                                 {4, 0, 0}, {6, 0.5, 0}, {4.5, 2, 0}};
+    scene.addMesh(v, {4, 3}, {0, 1, 2, 3, 4, 5, 6}, {Rgb(0.5, 0.5, 0.5), Rgb(0.5, 0.5, 0.5)});
+    auto st = makeState(scene);
+    tbb::task_arena arena(2);
+    for (int k = 0; k < 3; ++k) splitLeavesNear(*st, Vec3(1, 0.4, 0), 10);
+    for (int k = 0; k < 3; ++k) splitLeavesNear(*st, Vec3(2.0, 1.0, 0), 0.6);
+    for (int k = 0; k < 4; ++k) splitLeavesNear(*st, Vec3(4.6, 1.2, 0), 0.5);
+    setIrradiance(*st);
+    const Reconstruction recon(*st, arena);
+    std::mt19937_64 rng(7);
+    std::uniform_real_distribution<double> uni(0, 1);
+    int checked = 0;
+    for (int f = 0; f < 2; ++f) {
+        for (int i = 0; i < 4000; ++i) {
+            const double a = uni(rng), b = uni(rng);
+            Vec3 x;
+            if (f == 0) {  // a point of the trapezoid by its bilinear map
+                x = (1 - a) * (1 - b) * v[0] + a * (1 - b) * v[1] + a * b * v[2] +
+                    (1 - a) * b * v[3];
+            } else {
+                const double r = std::sqrt(a);
+                x = (1 - r) * v[4] + r * (1 - b) * v[5] + r * b * v[6];
+            }
+            const int found = recon.locateLeaf(f, x);
+            double bestScore = -1e300;
+            for (const Element& e : st->elements) {
+                if (e.face == f && e.leaf()) bestScore = std::max(bestScore, insideScore(e, x));
+            }
+            ASSERT_EQ(st->elements[found].face, f);
+            ASSERT_TRUE(st->elements[found].leaf());
+            // Inside (or on the edge of) the leaf found, as inside as the best leaf.
+            ASSERT_GE(insideScore(st->elements[found], x), std::min(bestScore, 0.0) - 1e-9)
+                << "face " << f << " point " << x.transpose();
+            ++checked;
+        }
+    }
+    EXPECT_EQ(checked, 8000);
 }
 
 }  // namespace
