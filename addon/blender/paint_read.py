@@ -536,8 +536,7 @@ def paint_lights(inputs: PaintInputs, exported: scene_data.ExportedScene) -> lis
         if not mask.strength > 0.0:
             continue
         try:
-            lights += paint.texture_paint_lights(chunk_geometry(exported, mask.chunk),
-                                                 mask.image, mask.uvs, mask.strength)
+            lights += _mask_lights(exported, mask)
         except ValueError as error:
             raise PaintError(f"object '{mask.name}': emission mask '{mask.image_name}' over UV "
                              f"map '{mask.uv_map}': {error}") from error
@@ -557,6 +556,35 @@ def paint_lights(inputs: PaintInputs, exported: scene_data.ExportedScene) -> lis
         lights += sun.lights_for(inputs.suns, inputs.sun_options, exported,
                                  scene_geometry(exported))
     return lights
+
+
+# The lights of the last few masks converted, by content: a mask that did not change between
+# two updates (a live-mode tick, a sequence frame) is not converted again (14 ms for the Cornell
+# sample's 256^2 blob, most of an FE update's wall time).
+_MASK_LIGHT_CACHE: dict = {}
+_MASK_LIGHT_CACHE_SIZE = 8
+
+
+def _mask_lights(exported: scene_data.ExportedScene, mask: MaskInput) -> list:
+    digest = hashlib.blake2b(digest_size=16)
+    digest.update(content_hash(exported).encode())
+    digest.update(f"{mask.chunk}:{mask.strength!r}".encode())
+    digest.update(np.asarray(mask.image.shape, np.int64).tobytes())
+    digest.update(np.ascontiguousarray(mask.image).tobytes())
+    digest.update(np.ascontiguousarray(mask.uvs).tobytes())
+    key = digest.hexdigest()
+    if key not in _MASK_LIGHT_CACHE:
+        lights = paint.texture_paint_lights(chunk_geometry(exported, mask.chunk), mask.image,
+                                            mask.uvs, mask.strength)
+        while len(_MASK_LIGHT_CACHE) >= _MASK_LIGHT_CACHE_SIZE:
+            _MASK_LIGHT_CACHE.pop(next(iter(_MASK_LIGHT_CACHE)))
+        _MASK_LIGHT_CACHE[key] = lights
+    # Copies: callers (LightSync) may hold on to them and must not share the arrays.
+    return [dataclasses.replace(light, emission=light.emission.copy(),
+                                mask=None if light.mask is None else light.mask.copy(),
+                                uvs=None if light.uvs is None else light.uvs.copy(),
+                                polygon=None if light.polygon is None else light.polygon.copy())
+            for light in _MASK_LIGHT_CACHE[key]]
 
 
 def describe_face(exported: scene_data.ExportedScene, face: int) -> str:
