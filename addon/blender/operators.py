@@ -236,7 +236,7 @@ class VIEW3D_MT_hirad(bpy.types.Menu):
     def draw(self, context):
         layout = self.layout
         for idname in ("hirad.solve", "hirad.update_lights", "hirad.bake_vertex_colors",
-                       "hirad.bake_lightmaps", "hirad.preview"):
+                       "hirad.bake_lightmaps", "hirad.bake_sequence", "hirad.preview"):
             if is_registered(idname):
                 layout.operator(idname)
 
