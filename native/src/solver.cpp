@@ -262,6 +262,11 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
     if (progress && !progress(1.0)) throw Cancelled();
     st->poll = nullptr;
 
+    // The mesh is final: give back the link lists' growth slack (a third of
+    // their storage: 36 bytes a link before, sizeof(Link) = 24 after).
+    for (auto& l : st->links) l.shrink_to_fit();
+    st->links.shrink_to_fit();
+    st->elements.shrink_to_fit();
     SolverStats& s = st->stats;
     countStats(*st, s);
     s.rayCpuSeconds = 1e-9 * double(st->rayNanoseconds.load());
