@@ -21,6 +21,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// How many AR updates back mesh folding can undo (see applyLightUpdate).
+constexpr size_t kMaxJournals = 32;
+
 double secondsSince(Clock::time_point t) {
     return std::chrono::duration<double>(Clock::now() - t).count();
 }
@@ -390,6 +393,12 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
             // Foldable once the lights it refined for are all gone.
             if (!foldable.empty() && impl_->foldOnRemove) {
                 impl_->journals.push_back(std::move(journal));
+                // Each journal keeps copies of the link lists it changed: past
+                // kMaxJournals the oldest goes, and its refinement stays for
+                // good (the ones above it still fold, latest first).
+                if (impl_->journals.size() > kMaxJournals) {
+                    impl_->journals.erase(impl_->journals.begin());
+                }
             } else {
                 impl_->journals.clear();
             }

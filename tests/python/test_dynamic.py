@@ -323,6 +323,28 @@ def test_batch_replace_folds_the_lights_it_removes():
     assert mesh_size(s) == base_mesh
 
 
+def test_folding_reaches_back_32_updates():
+    # Each AR journal keeps copies of link lists, so the solver keeps the latest 32: with 32
+    # lights added one by one (each refining the mesh) and removed, the mesh is the base's
+    # again; with 33, the first light's refinement stays (its journal was dropped), and the
+    # other 32 still fold.
+    scene, face = cornell()
+    for count, folds_to_base in ((32, True), (33, False)):
+        s = solved(scene)
+        base_mesh = mesh_size(s)
+        ids = []
+        for k in range(count):
+            x, y = 60.0 + 70.0 * (k % 7) + 3.0 * (k // 7), 60.0 + 90.0 * (k // 7)
+            quad = np.array([[x, y, 559.2], [x + 41.0, y + 3.0, 559.2],
+                             [x + 37.0, y + 43.0, 559.2], [x - 2.0, y + 39.0, 559.2]])
+            before = mesh_size(s)[0]
+            ids.append(s.add_light(face["back_wall"], quad, LIGHT, method="ar"))
+            assert mesh_size(s)[0] > before  # a journal for every add
+        for light in reversed(ids):
+            s.remove_light(light, method="fe")
+        assert (mesh_size(s) == base_mesh) == folds_to_base
+
+
 def test_fold_off_keeps_the_refinement():
     scene, face = cornell()
     s = solved(scene)
