@@ -15,59 +15,27 @@
 #include <string>
 #include <vector>
 
+#include "arrays.h"
 #include "hirad/raycast.h"
 
 namespace py = pybind11;
 
 namespace {
 
-using DoubleArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
-std::string shapeOf(const py::array& a) {
-    std::string s = "(";
-    for (py::ssize_t i = 0; i < a.ndim(); ++i) {
-        if (i > 0) s += ", ";
-        s += std::to_string(a.shape(i));
-    }
-    if (a.ndim() == 1) s += ",";
-    return s + ")";
-}
-
-// numpy.asarray(obj) with a real dtype (bool, complex, object, strings and
-// ragged nestings are rejected), as float64.
-DoubleArray realArray(py::handle obj, const std::string& name) {
-    if (obj.is_none()) throw py::value_error(name + " must be an array of numbers, got None");
-    py::object converted;
-    try {
-        converted = py::module_::import("numpy").attr("asarray")(obj);
-    } catch (const py::error_already_set& e) {
-        throw py::value_error(name + " cannot be converted to a numeric array: " + e.what());
-    }
-    py::array arr = py::reinterpret_borrow<py::array>(converted);
-    const char kind = arr.dtype().kind();
-    if (kind != 'i' && kind != 'u' && kind != 'f') {
-        throw py::value_error(name + " must hold real numbers, got dtype " +
-                              std::string(py::str(arr.dtype())));
-    }
-    DoubleArray d = DoubleArray::ensure(arr);
-    if (!d) {
-        PyErr_Clear();
-        throw py::value_error(name + " cannot be converted to float64");
-    }
-    return d;
-}
+using hirad_python::asDoubles;
+using hirad_python::asMatrix;
+using hirad_python::asRealArray;
+using hirad_python::DoubleArray;
+using hirad_python::shapeString;
 
 // Requires shape (rows, 3) (rows = -1: any); an empty input is (0, 3).
 DoubleArray rows3(py::handle obj, const std::string& name, py::ssize_t rows) {
-    DoubleArray a = realArray(obj, name);
-    if (a.size() == 0 && (rows <= 0)) return a;
-    if (a.ndim() != 2 || a.shape(1) != 3 || (rows >= 0 && a.shape(0) != rows)) {
-        std::ostringstream s;
-        s << name << " must have shape (" << (rows >= 0 ? std::to_string(rows) : "N")
-          << ", 3), got " << shapeOf(a);
-        throw py::value_error(s.str());
-    }
-    return a;
+    return asMatrix(obj, name, rows, 3, "N");
+}
+
+// A real number or array, as float64.
+DoubleArray realArray(py::handle obj, const std::string& name) {
+    return asDoubles(asRealArray(obj, name), name);
 }
 
 py::ssize_t numRows(const DoubleArray& a) { return a.size() == 0 ? 0 : a.shape(0); }
@@ -136,7 +104,7 @@ Rays checkRays(py::handle origins, py::handle directions, py::handle tFar, py::h
     DoubleArray tf = realArray(tFar, "t_far");
     if (tf.ndim() != 0 && !(tf.ndim() == 1 && tf.shape(0) == n)) {
         throw py::value_error("t_far must be a number or have shape (" + std::to_string(n) +
-                              ",), got " + shapeOf(tf));
+                              ",), got " + shapeString(tf));
     }
     r.tFar.resize(r.n);
     const double* t = tf.data();
