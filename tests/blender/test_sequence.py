@@ -8,10 +8,7 @@ quality (bf_epsilon 3e-3, as the dynamic-light tests) and 32 x 32 lightmaps keep
 """
 
 import filecmp
-import json
 import os
-import shutil
-import subprocess
 
 import bpy
 import numpy as np
@@ -22,6 +19,7 @@ from hirad.core.lightmap import srgb_decode
 from hirad.core import sequence as core_sequence
 
 import scenes
+import ui_driver
 from hirad.blender.session import SESSION
 
 RESOLUTION = 32
@@ -444,22 +442,12 @@ def test_mask_movie_reads_the_frame(tmp_path):
 
 
 MODAL_DRIVER = r"""
-import json, os, sys
-sys.path.insert(0, HERE)
-import addon_utils, bpy
-addon_utils.enable("hirad", default_set=True)
 from hirad.blender import ops_sequence
 import test_sequence
 
 report = {"progress": []}
 state = {"step": 0}
 
-
-def view3d():
-    window = bpy.context.window_manager.windows[0]
-    area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
-    region = next(r for r in area.regions if r.type == "WINDOW")
-    return dict(window=window, screen=window.screen, area=area, region=region)
 
 
 def invoke(directory, end):
@@ -468,11 +456,6 @@ def invoke(directory, end):
                                                   frame_end=end, method="FE",
                                                   directory=directory))
 
-
-def finish():
-    with open(OUT, "w") as f:
-        json.dump(report, f)
-    bpy.ops.wm.quit_blender()
 
 
 def tick():
@@ -519,21 +502,11 @@ bpy.app.timers.register(tick, first_interval=0.5)
 """
 
 
-@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run is not installed")
+@ui_driver.needs_xvfb
 def test_modal_bake_progress_and_cancel(tmp_path):
     # From the UI the operator runs modal, a frame per timer tick; cancelling (Esc) between
     # two frames keeps the files so far and leaves the materials and the frame as they were.
-    out = tmp_path / "report.json"
-    script = tmp_path / "driver.py"
-    here = os.path.dirname(os.path.abspath(__file__))
-    script.write_text(f"HERE = {here!r}\nOUT = {str(out)!r}\nTMP = {str(tmp_path)!r}\n"
-                      + MODAL_DRIVER)
-    run = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1024x768x24",
-                          bpy.app.binary_path, "--factory-startup", "-P", str(script)],
-                         env=dict(os.environ), capture_output=True, text=True, timeout=300)
-    assert out.exists(), run.stdout[-2000:] + run.stderr[-2000:]
-    report = json.loads(out.read_text())
-    assert "error" not in report, report["error"]
+    report = ui_driver.run(tmp_path, MODAL_DRIVER, TMP=str(tmp_path))
     assert report["first"] == ["RUNNING_MODAL"] and report["second"] == ["RUNNING_MODAL"]
     progress = report["progress"]
     assert progress == sorted(progress) and progress[-1] <= 4

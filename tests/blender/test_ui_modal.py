@@ -6,21 +6,11 @@ on a virtual X display (xvfb-run; `tools/install-deps.sh blender` installs it) a
 from a timer. Skipped when xvfb-run is missing.
 """
 
-import json
-import os
-import shutil
-import subprocess
-
-import bpy
 import pytest
 
-HERE = os.path.dirname(os.path.abspath(__file__))
+import ui_driver
 
 DRIVER = r"""
-import json, sys, time
-sys.path.insert(0, HERE)
-import addon_utils, bpy
-addon_utils.enable("hirad", default_set=True)
 import scenes
 from hirad.blender.session import SESSION
 
@@ -28,22 +18,11 @@ report = {"progress": [], "events": []}
 state = {"step": 0}
 
 
-def view3d():
-    window = bpy.context.window_manager.windows[0]
-    area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
-    region = next(r for r in area.regions if r.type == "WINDOW")
-    return dict(window=window, screen=window.screen, area=area, region=region)
-
 
 def invoke():
     with bpy.context.temp_override(**view3d()):
         return sorted(bpy.ops.hirad.solve("INVOKE_DEFAULT"))
 
-
-def finish():
-    with open(OUT, "w") as f:
-        json.dump(report, f)
-    bpy.ops.wm.quit_blender()
 
 
 def tick():
@@ -89,17 +68,9 @@ bpy.app.timers.register(tick, first_interval=0.5)
 """
 
 
-@pytest.mark.skipif(shutil.which("xvfb-run") is None, reason="xvfb-run is not installed")
+@ui_driver.needs_xvfb
 def test_modal_solve_progress_and_cancel(tmp_path):
-    out = tmp_path / "report.json"
-    script = tmp_path / "driver.py"
-    script.write_text(f"HERE = {HERE!r}\nOUT = {str(out)!r}\n" + DRIVER)
-    run = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1024x768x24",
-                          bpy.app.binary_path, "--factory-startup", "-P", str(script)],
-                         env=dict(os.environ), capture_output=True, text=True, timeout=300)
-    assert out.exists(), run.stdout[-2000:] + run.stderr[-2000:]
-    report = json.loads(out.read_text())
-    assert "error" not in report, report["error"]
+    report = ui_driver.run(tmp_path, DRIVER)
     assert report["first_invoke"] == ["RUNNING_MODAL"] and report["job_while_running"]
     progress = report["progress"]
     assert progress == sorted(progress) and all(0.0 <= p <= 1.0 for p in progress)
