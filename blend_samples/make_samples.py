@@ -109,13 +109,18 @@ def link(obj):
     return obj
 
 
-def diffuse_material(name, color):
-    """Diffuse BSDF of linear reflectance `color` (3,), viewport color alike."""
+def node_material(name):
+    """A new material with an empty node tree: (material, nodes, links)."""
     material = bpy.data.materials.new(name)
     if bpy.app.version < (5, 0, 0):  # 5.0 deprecates use_nodes: materials always use nodes
         material.use_nodes = True
-    nodes, links = material.node_tree.nodes, material.node_tree.links
-    nodes.clear()
+    material.node_tree.nodes.clear()
+    return material, material.node_tree.nodes, material.node_tree.links
+
+
+def diffuse_material(name, color):
+    """Diffuse BSDF of linear reflectance `color` (3,), viewport color alike."""
+    material, nodes, links = node_material(name)
     bsdf = nodes.new("ShaderNodeBsdfDiffuse")
     bsdf.inputs["Color"].default_value = (*color, 1.0)
     output = nodes.new("ShaderNodeOutputMaterial")
@@ -127,11 +132,7 @@ def diffuse_material(name, color):
 
 def emission_material(name, color, strength):
     """Emission shader: radiance color x strength (W sr^-1 m^-2), reflects nothing."""
-    material = bpy.data.materials.new(name)
-    if bpy.app.version < (5, 0, 0):  # 5.0 deprecates use_nodes: materials always use nodes
-        material.use_nodes = True
-    nodes, links = material.node_tree.nodes, material.node_tree.links
-    nodes.clear()
+    material, nodes, links = node_material(name)
     emission = nodes.new("ShaderNodeEmission")
     emission.inputs["Color"].default_value = (*color, 1.0)
     emission.inputs["Strength"].default_value = strength

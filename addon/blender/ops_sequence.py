@@ -419,10 +419,7 @@ def sequence_material(name: str, image, uv_map: str, first: int, last: int):
     if material is None:
         material = bpy.data.materials.new(title)
         material[SEQUENCE_MARK] = name
-    if bpy.app.version < (5, 0, 0):
-        material.use_nodes = True
-    nodes, links = material.node_tree.nodes, material.node_tree.links
-    nodes.clear()
+    nodes, links = preview.empty_node_tree(material)
     uv = nodes.new("ShaderNodeUVMap")
     uv.uv_map = uv_map
     texture = nodes.new("ShaderNodeTexImage")

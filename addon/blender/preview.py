@@ -16,6 +16,14 @@ MATERIAL_NAME = "HiRad Preview"
 SEQUENCE_MARK = "hirad_sequence_of"  # custom property of bake_sequence's materials
 
 
+def empty_node_tree(material):
+    """(nodes, links) of `material`'s node tree, emptied, for HiRad's own materials."""
+    if bpy.app.version < (5, 0, 0):  # 5.0 deprecates use_nodes: materials always use nodes
+        material.use_nodes = True
+    material.node_tree.nodes.clear()
+    return material.node_tree.nodes, material.node_tree.links
+
+
 def preview_material():
     """The preview material: Attribute `hirad_radiosity` -> Emission (strength 1) -> Output,
     so Material Preview and renders show the baked radiance as is."""
@@ -23,10 +31,7 @@ def preview_material():
     if material is not None:
         return material
     material = bpy.data.materials.new(MATERIAL_NAME)
-    if bpy.app.version < (5, 0, 0):  # 5.0 deprecates use_nodes: materials always use nodes
-        material.use_nodes = True
-    nodes, links = material.node_tree.nodes, material.node_tree.links
-    nodes.clear()
+    nodes, links = empty_node_tree(material)
     attribute = nodes.new("ShaderNodeAttribute")
     attribute.attribute_name = ATTRIBUTE
     emission = nodes.new("ShaderNodeEmission")
