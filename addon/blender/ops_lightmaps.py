@@ -101,11 +101,4 @@ class HIRAD_OT_bake_lightmaps(bpy.types.Operator):
 CLASSES = (HIRAD_OT_bake_lightmaps,)
 
 
-def register():
-    for cls in CLASSES:
-        bpy.utils.register_class(cls)
-
-
-def unregister():
-    for cls in reversed(CLASSES):
-        bpy.utils.unregister_class(cls)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)

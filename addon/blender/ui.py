@@ -177,11 +177,4 @@ CLASSES = (VIEW3D_PT_hirad, VIEW3D_PT_hirad_settings, VIEW3D_PT_hirad_lightmaps,
            VIEW3D_PT_hirad_object)
 
 
-def register():
-    for cls in CLASSES:
-        bpy.utils.register_class(cls)
-
-
-def unregister():
-    for cls in reversed(CLASSES):
-        bpy.utils.unregister_class(cls)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)
