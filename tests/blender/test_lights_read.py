@@ -5,6 +5,7 @@ import bpy
 import numpy as np
 import pytest
 import scenes
+import ui_driver
 from hirad.blender import ops_lights, paint_read
 from hirad.blender.export import export_scene
 from hirad.blender.session import SESSION
@@ -176,28 +177,6 @@ def test_add_emit_attribute_operator():
     assert "hirad_emit" not in bpy.data.objects["Room"].data.color_attributes
 
 
-class RecordingLayout:
-    """A stand-in for UILayout that checks every drawn property and operator exists."""
-
-    def __init__(self, drawn):
-        self.drawn = drawn
-
-    def __getattr__(self, name):
-        if name in ("row", "column", "box", "split", "grid_flow", "column_flow"):
-            return lambda *args, **kwargs: RecordingLayout(self.drawn)
-        return lambda *args, **kwargs: None
-
-    def prop(self, data, name, **kwargs):
-        assert name in data.bl_rna.properties, name
-        self.drawn.append(name)
-
-    def operator(self, idname, **kwargs):
-        module, name = idname.split(".")
-        assert hasattr(bpy.types, f"{module.upper()}_OT_{name}"), idname
-        self.drawn.append(idname)
-        return type("Properties", (), {})()
-
-
 def test_paint_panel_draws():
     room = lit_room()
     bpy.context.view_layer.objects.active = room
@@ -208,7 +187,7 @@ def test_paint_panel_draws():
             set_settings(**FAST)
             assert bpy.ops.hirad.solve() == {"FINISHED"}
         drawn = []
-        stand_in.layout = RecordingLayout(drawn)
+        stand_in.layout = ui_driver.RecordingLayout(drawn)
         bpy.types.VIEW3D_PT_hirad_paint.draw(stand_in, bpy.context)
         expected = ["paint_on_solve", "hirad.live_mode"]
         if not solved:

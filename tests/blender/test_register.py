@@ -5,6 +5,8 @@ import bpy
 import pytest
 from conftest import enable_addon
 
+import ui_driver
+
 CLASS_NAMES = ["HIRAD_OT_solve", "HIRAD_OT_bake_vertex_colors", "HIRAD_OT_preview",
                "VIEW3D_PT_hirad", "VIEW3D_PT_hirad_settings", "VIEW3D_PT_hirad_stats",
                "VIEW3D_PT_hirad_object", "VIEW3D_MT_hirad"]
@@ -55,35 +57,6 @@ def test_quality_preset_sets_the_fields():
         assert props.visibility_rays == preset.visibility_rays
 
 
-class RecordingLayout:
-    """A stand-in for UILayout: checks every drawn property and operator exists."""
-
-    def __init__(self, drawn):
-        self.drawn = drawn
-
-    def __getattr__(self, name):
-        if name in ("row", "column", "box", "split", "grid_flow", "column_flow"):
-            return lambda *args, **kwargs: RecordingLayout(self.drawn)
-        return lambda *args, **kwargs: None
-
-    def __setattr__(self, name, value):
-        object.__setattr__(self, name, value)
-
-    def prop(self, data, name, **kwargs):
-        assert name in data.bl_rna.properties, name
-        self.drawn.append(name)
-
-    def prop_search(self, data, name, search_data, search_name, **kwargs):
-        assert name in data.bl_rna.properties and hasattr(search_data, search_name), name
-        self.drawn.append(name)
-
-    def operator(self, idname, **kwargs):
-        module, name = idname.split(".")
-        assert hasattr(bpy.types, f"{module.upper()}_OT_{name}"), idname
-        self.drawn.append(idname)
-        return type("Properties", (), {})()
-
-
 @pytest.mark.parametrize("panel", ["VIEW3D_PT_hirad", "VIEW3D_PT_hirad_settings",
                                    "VIEW3D_PT_hirad_lightmaps", "VIEW3D_PT_hirad_stats",
                                    "VIEW3D_PT_hirad_object"])
@@ -96,7 +69,7 @@ def test_panels_draw(panel):
     bpy.context.view_layer.objects.active = obj
     drawn = []
     stand_in = type("StandIn", (), {})()
-    stand_in.layout = RecordingLayout(drawn)
+    stand_in.layout = ui_driver.RecordingLayout(drawn)
     cls.draw(stand_in, bpy.context)
     expected_first = {"VIEW3D_PT_hirad": "quality", "VIEW3D_PT_hirad_settings": "bf_epsilon",
                       "VIEW3D_PT_hirad_lightmaps": "lightmap_resolution",

@@ -5,6 +5,8 @@
 and `driver`: the test's own timer, which fills the dict `report` and calls `finish()` to
 write it and quit. Returns the report, asserting it holds no "error" (the traceback of an
 exception in the driver). Tests using it carry `needs_xvfb`.
+
+`RecordingLayout` stands in for a panel's layout in `blender -b`, where panels never draw.
 """
 
 import json
@@ -53,3 +55,32 @@ def run(tmp_path, driver: str, **names) -> dict:
     report = json.loads(out.read_text())
     assert "error" not in report, report["error"]
     return report
+
+
+class RecordingLayout:
+    """A stand-in for UILayout: checks every drawn property and operator exists."""
+
+    def __init__(self, drawn):
+        self.drawn = drawn
+
+    def __getattr__(self, name):
+        if name in ("row", "column", "box", "split", "grid_flow", "column_flow"):
+            return lambda *args, **kwargs: RecordingLayout(self.drawn)
+        return lambda *args, **kwargs: None
+
+    def __setattr__(self, name, value):
+        object.__setattr__(self, name, value)
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties, name
+        self.drawn.append(name)
+
+    def prop_search(self, data, name, search_data, search_name, **kwargs):
+        assert name in data.bl_rna.properties and hasattr(search_data, search_name), name
+        self.drawn.append(name)
+
+    def operator(self, idname, **kwargs):
+        module, name = idname.split(".")
+        assert hasattr(bpy.types, f"{module.upper()}_OT_{name}"), idname
+        self.drawn.append(idname)
+        return type("Properties", (), {})()
