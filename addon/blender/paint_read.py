@@ -66,6 +66,19 @@ class MaskInput:
     strength: float
     image_name: str
     uv_map: str
+    _digest: Optional[bytes] = dataclasses.field(default=None, init=False, repr=False)
+
+    def digest(self) -> bytes:
+        """blake2b of what sets this mask's lights (chunk, strength, image, uvs), hashed
+        once: PaintInputs.signature and the conversion cache both use it."""
+        if self._digest is None:
+            d = hashlib.blake2b(digest_size=16)
+            d.update(f"mask:{self.chunk}:{self.strength!r}".encode())
+            d.update(np.asarray(self.image.shape, np.int64).tobytes())
+            d.update(np.ascontiguousarray(self.image).tobytes())
+            d.update(np.ascontiguousarray(self.uvs).tobytes())
+            self._digest = d.digest()
+        return self._digest
 
 
 @dataclasses.dataclass
@@ -119,10 +132,7 @@ class PaintInputs:
             digest.update(np.ascontiguousarray(self.corner_colors).tobytes())
             digest.update(np.ascontiguousarray(self.face_strength).tobytes())
         for mask in self.masks:
-            digest.update(f"mask:{mask.chunk}:{mask.strength!r}".encode())
-            digest.update(np.asarray(mask.image.shape, np.int64).tobytes())
-            digest.update(np.ascontiguousarray(mask.image).tobytes())
-            digest.update(np.ascontiguousarray(mask.uvs).tobytes())
+            digest.update(mask.digest())
         for item in self.stencils:
             digest.update(f"stencil:{item.name}:{len(item.polygons)}".encode())
             digest.update(np.ascontiguousarray(item.emission).tobytes())
@@ -566,13 +576,7 @@ _MASK_LIGHT_CACHE_SIZE = 8
 
 
 def _mask_lights(exported: scene_data.ExportedScene, mask: MaskInput) -> list:
-    digest = hashlib.blake2b(digest_size=16)
-    digest.update(content_hash(exported).encode())
-    digest.update(f"{mask.chunk}:{mask.strength!r}".encode())
-    digest.update(np.asarray(mask.image.shape, np.int64).tobytes())
-    digest.update(np.ascontiguousarray(mask.image).tobytes())
-    digest.update(np.ascontiguousarray(mask.uvs).tobytes())
-    key = digest.hexdigest()
+    key = (content_hash(exported), mask.digest())
     if key not in _MASK_LIGHT_CACHE:
         lights = paint.texture_paint_lights(chunk_geometry(exported, mask.chunk), mask.image,
                                             mask.uvs, mask.strength)
