@@ -458,47 +458,40 @@ def invoke(directory, end):
 
 
 
-def tick():
-    try:
-        step, running = state["step"], ops_sequence.RUNNING["bake"]
-        if step == 0:
-            for obj in list(bpy.data.objects):  # the startup file's cube, light and camera
-                bpy.data.objects.remove(obj)
-            room, _lamp, _patch = test_sequence.animated_room()
-            bpy.context.scene.frame_set(2)
-            report["materials"] = [s.material.name for s in room.material_slots]
-            report["first"] = invoke(os.path.join(TMP, "whole"), 4)
-            state["step"] = 1
-        elif step == 1 and running is not None:
-            report["progress"].append(len(running.runner.records))
-        elif step == 1:
-            room = bpy.data.objects["Room"]
-            report["after_whole"] = [s.material.name for s in room.material_slots]
-            report["whole_files"] = sorted(os.listdir(os.path.join(TMP, "whole", "Room")))
-            report["frame_after_whole"] = bpy.context.scene.frame_current
-            bpy.ops.hirad.preview()  # restores the user's materials
-            report["second"] = invoke(os.path.join(TMP, "cut"), 40)
-            state["step"] = 2
-        elif step == 2 and running is not None and len(running.runner.records) >= 2:
-            running.cancel_requested = True  # what Esc does in modal()
-            state["step"] = 3
-        elif step == 3 and running is None:
-            room = bpy.data.objects["Room"]
-            report["after_cancel"] = [s.material.name for s in room.material_slots]
-            report["cut_files"] = sorted(os.listdir(os.path.join(TMP, "cut", "Room")))
-            report["cancelled"] = ops_sequence.LAST_SEQUENCE["cancelled"]
-            report["frame_after_cancel"] = bpy.context.scene.frame_current
-            finish()
-            return None
-    except Exception:
-        import traceback
-        report["error"] = traceback.format_exc()
+def advance():
+    step, running = state["step"], ops_sequence.RUNNING["bake"]
+    if step == 0:
+        for obj in list(bpy.data.objects):  # the startup file's cube, light and camera
+            bpy.data.objects.remove(obj)
+        room, _lamp, _patch = test_sequence.animated_room()
+        bpy.context.scene.frame_set(2)
+        report["materials"] = [s.material.name for s in room.material_slots]
+        report["first"] = invoke(os.path.join(TMP, "whole"), 4)
+        state["step"] = 1
+    elif step == 1 and running is not None:
+        report["progress"].append(len(running.runner.records))
+    elif step == 1:
+        room = bpy.data.objects["Room"]
+        report["after_whole"] = [s.material.name for s in room.material_slots]
+        report["whole_files"] = sorted(os.listdir(os.path.join(TMP, "whole", "Room")))
+        report["frame_after_whole"] = bpy.context.scene.frame_current
+        bpy.ops.hirad.preview()  # restores the user's materials
+        report["second"] = invoke(os.path.join(TMP, "cut"), 40)
+        state["step"] = 2
+    elif step == 2 and running is not None and len(running.runner.records) >= 2:
+        running.cancel_requested = True  # what Esc does in modal()
+        state["step"] = 3
+    elif step == 3 and running is None:
+        room = bpy.data.objects["Room"]
+        report["after_cancel"] = [s.material.name for s in room.material_slots]
+        report["cut_files"] = sorted(os.listdir(os.path.join(TMP, "cut", "Room")))
+        report["cancelled"] = ops_sequence.LAST_SEQUENCE["cancelled"]
+        report["frame_after_cancel"] = bpy.context.scene.frame_current
         finish()
-        return None
-    return 0.02
+        return "done"
 
 
-bpy.app.timers.register(tick, first_interval=0.5)
+run_steps(advance, 0.02)
 """
 
 

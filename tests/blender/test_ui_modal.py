@@ -25,46 +25,39 @@ def invoke():
 
 
 
-def tick():
-    try:
-        step = state["step"]
-        if step == 0:
-            for obj in list(bpy.data.objects):  # the startup file's cube, light and camera
-                bpy.data.objects.remove(obj)
-            scenes.furnace_room(0.5, 1.0, subdivide=3)
-            props = bpy.context.scene.hirad
-            props.quality, props.bf_epsilon, props.visibility_rays = "CUSTOM", 1e-4, 16
-            props.threads = 1
-            report["first_invoke"] = invoke()
-            report["job_while_running"] = SESSION.job is not None
-            state["step"] = 1
-        elif step == 1 and SESSION.job is not None:
-            report["progress"].append(SESSION.job.fraction)
-        elif step == 1:
-            first = SESSION.result
-            report["first_radiosity"] = float(first.solver.face_radiosity().mean())
-            state["first"] = first
-            material = bpy.data.materials["Furnace"]
-            material.node_tree.nodes["Principled BSDF"].inputs[
-                "Emission Strength"].default_value = 3.0
-            report["second_invoke"] = invoke()
-            SESSION.job.cancel_requested = True  # what Esc does in modal()
-            state["step"] = 2
-        elif step == 2 and SESSION.job is None:
-            report["kept_previous"] = SESSION.result is state["first"]
-            report["after_cancel_radiosity"] = float(
-                SESSION.result.solver.face_radiosity().mean())
-            finish()
-            return None
-    except Exception:
-        import traceback
-        report["error"] = traceback.format_exc()
+def advance():
+    step = state["step"]
+    if step == 0:
+        for obj in list(bpy.data.objects):  # the startup file's cube, light and camera
+            bpy.data.objects.remove(obj)
+        scenes.furnace_room(0.5, 1.0, subdivide=3)
+        props = bpy.context.scene.hirad
+        props.quality, props.bf_epsilon, props.visibility_rays = "CUSTOM", 1e-4, 16
+        props.threads = 1
+        report["first_invoke"] = invoke()
+        report["job_while_running"] = SESSION.job is not None
+        state["step"] = 1
+    elif step == 1 and SESSION.job is not None:
+        report["progress"].append(SESSION.job.fraction)
+    elif step == 1:
+        first = SESSION.result
+        report["first_radiosity"] = float(first.solver.face_radiosity().mean())
+        state["first"] = first
+        material = bpy.data.materials["Furnace"]
+        material.node_tree.nodes["Principled BSDF"].inputs[
+            "Emission Strength"].default_value = 3.0
+        report["second_invoke"] = invoke()
+        SESSION.job.cancel_requested = True  # what Esc does in modal()
+        state["step"] = 2
+    elif step == 2 and SESSION.job is None:
+        report["kept_previous"] = SESSION.result is state["first"]
+        report["after_cancel_radiosity"] = float(
+            SESSION.result.solver.face_radiosity().mean())
         finish()
-        return None
-    return 0.05
+        return "done"
 
 
-bpy.app.timers.register(tick, first_interval=0.5)
+run_steps(advance, 0.05)
 """
 
 

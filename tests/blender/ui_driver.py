@@ -2,8 +2,9 @@
 
 `run(tmp_path, driver, **names)` starts Blender on a virtual X display (xvfb-run;
 `tools/install-deps.sh blender` installs it) with a script made of the given names, PRELUDE
-and `driver`: the test's own timer, which fills the dict `report` and calls `finish()` to
-write it and quit. Returns the report, asserting it holds no "error" (the traceback of an
+and `driver`: the test's own `advance()`, called on a timer by `run_steps(advance,
+interval)`, which fills the dict `report` and, at the end, calls `finish()` (write it, quit)
+and returns "done". Returns the report, asserting it holds no "error" (the traceback of an
 exception in the driver). Tests using it carry `needs_xvfb`.
 
 `RecordingLayout` stands in for a panel's layout in `blender -b`, where panels never draw.
@@ -40,6 +41,22 @@ def finish():
     with open(OUT, "w") as f:
         json.dump(report, f)
     bpy.ops.wm.quit_blender()
+
+
+def run_steps(step, interval):
+    # Calls step() on a timer every `interval` seconds until it returns "done"; an
+    # exception ends the run with its traceback in report["error"].
+    def tick():
+        try:
+            if step() == "done":
+                return None
+        except Exception:
+            import traceback
+            report["error"] = traceback.format_exc()
+            finish()
+            return None
+        return interval
+    bpy.app.timers.register(tick, first_interval=0.5)
 """
 
 
