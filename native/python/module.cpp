@@ -250,7 +250,7 @@ void requireSolved(const PySolver& s, const char* what) {
 }
 
 const char* const kSettingNames =
-    "bf_epsilon, min_area, visibility_rays, max_iterations, tolerance, threads, seed";
+    "bf_epsilon, min_area, visibility_rays, max_iterations, tolerance, threads, seed, clustering";
 
 hirad::SolverSettings settingsFromKwargs(const py::kwargs& kwargs) {
     hirad::SolverSettings s;
@@ -281,6 +281,15 @@ hirad::SolverSettings settingsFromKwargs(const py::kwargs& kwargs) {
             s.threads = static_cast<int>(asInteger(v, key, INT_MIN, INT_MAX));
         } else if (key == "seed") {
             s.seed = asSeed(v, key);
+        } else if (key == "clustering") {
+            if (py::isinstance<py::bool_>(v)) {
+                s.clustering = v.cast<bool>() ? hirad::Clustering::kOn : hirad::Clustering::kOff;
+            } else if (py::isinstance<py::str>(v) && v.cast<std::string>() == "auto") {
+                s.clustering = hirad::Clustering::kAuto;
+            } else {
+                throw py::value_error("setting clustering = " + reprOf(v) +
+                                      ": must be True, False or 'auto'");
+            }
         } else {
             throw py::value_error("unknown setting '" + key + "'; settings are: " + kSettingNames);
         }
@@ -298,6 +307,9 @@ py::dict settingsDict(const hirad::SolverSettings& s) {
     d["tolerance"] = s.tolerance;
     d["threads"] = s.threads;
     d["seed"] = s.seed;
+    d["clustering"] = s.clustering == hirad::Clustering::kAuto
+                          ? py::object(py::str("auto"))
+                          : py::object(py::bool_(s.clustering == hirad::Clustering::kOn));
     return d;
 }
 
@@ -309,6 +321,7 @@ py::dict statsDict(const hirad::SolverStats& s) {
     d["elements"] = s.elements;
     d["leaves"] = s.leaves;
     d["links"] = s.links;
+    d["clusters"] = s.clusters;
     d["rays"] = s.rays;
     d["iterations"] = s.iterations;
     d["sweeps"] = s.sweeps;
@@ -815,6 +828,8 @@ void registerSolver(py::module_& m) {
             << "  tolerance=" << defaults.tolerance << "      convergence, relative change\n"
             << "  threads=" << defaults.threads << "           worker threads; 0 = all cores\n"
             << "  seed=" << defaults.seed << "              visibility jitter seed\n"
+            << "  clustering='auto'   True, False, or 'auto' (cluster above "
+            << hirad::SolverSettings::autoClusterPatches() << " root patches)\n"
             << "Unknown or out-of-range settings raise ValueError naming the setting.";
 
     py::class_<PySolver>(m, "Solver",

@@ -6,6 +6,12 @@
 
 namespace hirad {
 
+// Whether the solve builds a cluster hierarchy above the root patches
+// (Smits, Arvo, Greenberg 1994; Sillion 1995) instead of linking every pair of
+// root patches first. kAuto clusters scenes of more than autoClusterPatches()
+// root patches.
+enum class Clustering : std::uint8_t { kAuto = 0, kOff = 1, kOn = 2 };
+
 struct SolverSettings {
     // BF refinement threshold, relative: a link is refined when the power it
     // carries, rho_r * B_s * F_rs * A_r, times its uncertainty (the relative
@@ -36,10 +42,14 @@ struct SolverSettings {
     // Seed of the jittered visibility samples. Same seed, same result.
     std::uint64_t seed = 1;
 
+    // Cluster hierarchy above the root patches; see Clustering.
+    Clustering clustering = Clustering::kAuto;
+
     // Throws InvalidInput naming the first setting out of range.
     void validate() const;
 
     static constexpr double minAreaFraction() { return 2e-5; }
+    static constexpr int autoClusterPatches() { return 1000; }
 
     std::string ToString() const;
 };
