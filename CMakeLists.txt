@@ -31,6 +31,7 @@ add_library(hirad_core STATIC
   native/src/settings.cpp
   native/src/patches.cpp
   native/src/formfactor.cpp
+  native/src/cluster.cpp
   native/src/hierarchy.cpp
   native/src/refine.cpp
   native/src/gather.cpp

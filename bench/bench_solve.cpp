@@ -338,6 +338,7 @@ const char kUsage[] =
     "  --ref-bf-epsilon X    reference bf_epsilon (default 3e-6; --quick 1e-5)\n"
     "  --ref-min-area X      reference min_area, scene units^2 (default 10; --quick 20)\n"
     "  --ref-rays N          reference visibility rays per link (default 128; --quick 64)\n"
+    "  --clustering C        pre-split rows all-pairs (off), clustered (on) or both (default)\n"
     "  --timeout S           give up on a solve after S seconds of wall time (default none)\n"
     "  --no-fork             solve in this process (peak MB is then the running maximum;\n"
     "                        --timeout does not apply)\n";
@@ -357,6 +358,7 @@ struct Options {
     int refRays = -1;
     bool fork = true;
     int timeoutSeconds = 0;
+    std::vector<hirad::Clustering> clustering = {hirad::Clustering::kOff, hirad::Clustering::kOn};
 };
 
 [[noreturn]] void usageError(const std::string& msg) {
@@ -409,6 +411,18 @@ Options parseArgs(int argc, char** argv) {
             o.refEpsilon = numberArg(argc, argv, i);
         } else if (a == "--ref-min-area") {
             o.refMinArea = numberArg(argc, argv, i);
+        } else if (a == "--clustering") {
+            if (i + 1 >= argc) usageError("--clustering needs a value");
+            const std::string c = argv[++i];
+            if (c == "on") {
+                o.clustering = {hirad::Clustering::kOn};
+            } else if (c == "off") {
+                o.clustering = {hirad::Clustering::kOff};
+            } else if (c == "both") {
+                o.clustering = {hirad::Clustering::kOff, hirad::Clustering::kOn};
+            } else {
+                usageError("--clustering: expected on, off or both");
+            }
         } else if (a == "--ref-rays") {
             o.refRays = intArg(argc, argv, i, 0);
         } else if (!a.empty() && a[0] == '-') {
@@ -489,7 +503,13 @@ int run(const Options& opt) {
     for (int k : {1, 2, 4, 8, 16}) {
         if (k * k > opt.maxSplitQuads) break;
         const Variant v = k == 1 ? plain : splitScene(base, shell, k);
-        printRow(std::to_string(k * k), bench.run(v, defaults), bench.samples, bench.reference);
+        for (const hirad::Clustering c : opt.clustering) {
+            SolverSettings s = defaults;
+            s.clustering = c;
+            const std::string label = std::to_string(k * k) +
+                                      (c == hirad::Clustering::kOn ? " clustered" : " all-pairs");
+            printRow(label, bench.run(v, s), bench.samples, bench.reference);
+        }
     }
 
     // bf_epsilon sweep.

@@ -157,6 +157,14 @@ class HiRadSceneProperties(bpy.types.PropertyGroup):
     threads: IntProperty(name="Threads", default=0, min=0, max=1024,
                          description="Worker threads; 0 means all cores")
     seed: IntProperty(name="Seed", default=1, min=0, description="Seed of the visibility jitter")
+    clustering: EnumProperty(
+        name="Clustering",
+        items=[("AUTO", "Auto", "Cluster scenes of more than 1000 patches"),
+               ("ON", "On", "Group patches into clusters that exchange light as a whole: "
+                "large scenes solve in near-linear time"),
+               ("OFF", "Off", "Link every pair of patches first (quadratic in the faces)")],
+        default="AUTO",
+        description="Cluster hierarchy above the patches instead of linking every pair first")
     update_method: EnumProperty(name="Update Method", items=METHOD_ITEMS, default="AR",
                                 description="How light changes reach the solution")
     paint_on_solve: BoolProperty(name="Painted Lights on Solve", default=True,
@@ -208,6 +216,7 @@ def solver_settings(props) -> core_settings.SolverSettings:
         tolerance=float(props.tolerance),
         threads=int(props.threads),
         seed=int(props.seed),
+        clustering={"AUTO": "auto", "ON": True, "OFF": False}[props.clustering],
     )
     return core_settings.resolve_settings(core_settings.Quality(props.quality), custom)
 

@@ -68,6 +68,7 @@ class VIEW3D_PT_hirad_settings(HiRadPanel, bpy.types.Panel):
         layout.prop(props, "tolerance")
         layout.prop(props, "threads")
         layout.prop(props, "seed")
+        layout.prop(props, "clustering")
         layout.prop(props, "update_method")
         layout.prop(props, "sun_texel_size")  # Sun lamps through openings (blender/sun.py)
         layout.prop(props, "sun_supersample")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from typing import Optional
+from typing import Optional, Union
 
 
 class Quality(enum.Enum):
@@ -48,6 +48,8 @@ class SolverSettings:
     visibility_rays: jittered shadow rays per link (0 = no occlusion).
     max_iterations, tolerance: refinement pass cap and relative convergence threshold.
     threads: worker threads (0 = all cores). seed: visibility jitter seed.
+    clustering: True, False or "auto" (a cluster hierarchy above the patches instead of
+    linking every pair of them first; "auto" clusters scenes of more than 1000 patches).
     """
 
     bf_epsilon: float = 1e-3
@@ -57,6 +59,7 @@ class SolverSettings:
     tolerance: float = 1e-4
     threads: int = 0
     seed: int = 1
+    clustering: Union[bool, str] = "auto"
 
     def __post_init__(self) -> None:
         if not self.bf_epsilon >= 0.0:
@@ -67,6 +70,8 @@ class SolverSettings:
             raise ValueError(f"visibility_rays must be >= 0, got {self.visibility_rays}")
         if self.threads < 0:
             raise ValueError(f"threads must be >= 0, got {self.threads}")
+        if self.clustering not in (True, False, "auto"):
+            raise ValueError(f"clustering must be True, False or 'auto', got {self.clustering!r}")
 
     def solver_kwargs(self) -> dict:
         """The keyword arguments of `_hirad.Solver(scene, **kwargs)`."""

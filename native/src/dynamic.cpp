@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "cluster.h"
+
 namespace hirad {
 
 namespace {
@@ -85,6 +87,7 @@ void pullFaceRadiosity(SolverState& s, int face) {
     for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face]; ++r) {
         pullRadiosity(s.elements, r);
     }
+    pullClusters(s);
 }
 
 void setFaceEmission(SolverState& s, int face, const std::vector<LightRecord>& lights) {
@@ -148,6 +151,17 @@ int refineForLight(SolverState& s, const LightRecord& light) {
         const int c0 = s.elements[q].firstChild;
         for (int c = c0; c < c0 + 4; ++c) stack.push_back(c);
     }
+    if (!s.clusters.empty()) {
+        // The clusters holding the face now send more: their links may refine
+        // toward it (their other children's links are made as they split).
+        s.clusterRefineSource.resize(s.clusters.size(), kRefineNone);
+        for (int r = s.faceFirstRoot[light.face];
+             r < s.faceFirstRoot[light.face] + s.faceNumRoots[light.face]; ++r) {
+            for (int c = s.rootCluster[r]; c >= 0; c = s.clusters[c].parent) {
+                s.clusterRefineSource[c] = kRefineBoth;
+            }
+        }
+    }
     const int after = static_cast<int>(s.elements.size());
     s.links.resize(after);
     markContacts(s, before, after);
@@ -174,6 +188,7 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         s.receiverSplits = true;
     }
     s.refineSource.clear();
+    s.clusterRefineSource.clear();
     constexpr int kMaxSweeps = 5000;
     double change = gatherChange(s, arena);
     for (int k = 0; k < kMaxSweeps && change >= s.settings.tolerance; ++k) {
@@ -183,8 +198,10 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
 }
 
 bool ArJournal::changed() const {
-    for (std::uint8_t k : saved) {
-        if (k) return true;
+    for (const auto* flags : {&saved, &clusterSaved}) {
+        for (std::uint8_t k : *flags) {
+            if (k) return true;
+        }
     }
     return false;
 }
@@ -195,6 +212,8 @@ ArJournal beginJournal(const SolverState& s, const std::vector<int>& lights) {
     j.elementsBefore = static_cast<int>(s.elements.size());
     j.saved.assign(s.elements.size(), 0);
     j.oldLinks.resize(s.elements.size());
+    j.clusterSaved.assign(s.clusters.size(), 0);
+    j.oldClusterLinks.resize(s.clusters.size());
     return j;
 }
 
@@ -202,6 +221,9 @@ void foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& l
     const int before = j.elementsBefore;
     for (int r = 0; r < before; ++r) {
         if (j.saved[r]) s.links[r] = std::move(j.oldLinks[r]);
+    }
+    for (size_t c = 0; c < j.clusterSaved.size(); ++c) {
+        if (j.clusterSaved[c]) s.clusterLinks[c] = std::move(j.oldClusterLinks[c]);
     }
     std::vector<int> faces;
     for (int e = 0; e < before; ++e) {

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "cluster.h"
 #include "state.h"
 
 namespace hirad {
@@ -45,33 +46,52 @@ Rgb pushPull(std::vector<Element>& elements, int e, const Rgb& above, double& ma
 
 double gatherSweep(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
+    const int nc = static_cast<int>(st.clusters.size());
     std::vector<double> change(st.numRoots, 0.0);
     // The sources' radiosities side by side: the links read them in no
     // particular order, and whole elements would crowd them out of cache.
+    // b[e] is element e's, b[~c] = b[-1 - c] cluster c's.
     thread_local std::vector<Rgb> radiosity;
-    radiosity.resize(n);
-    for (int e = 0; e < n; ++e) radiosity[e] = st.elements[e].radiosity;
-    const Rgb* b = radiosity.data();
+    radiosity.resize(nc + n);
+    Rgb* b = radiosity.data() + nc;
+    for (int e = 0; e < n; ++e) b[e] = st.elements[e].radiosity;
+    for (int c = 0; c < nc; ++c) b[~c] = st.clusters[c].radiosity;
+    auto gather = [b](const std::vector<Link>& links) {
+        Rgb g = Rgb::Zero();
+        for (const Link& l : links) g += (double(l.formFactor) * double(l.visibility)) * b[l.source];
+        return g;
+    };
+    // What each cluster pushes down to the patches under it: its own and its
+    // ancestors' gathered irradiance.
+    std::vector<Rgb> above(nc);
     arena.execute([&] {
-        tbb::parallel_for(
-            tbb::blocked_range<int>(0, n, 256), [&](const tbb::blocked_range<int>& range) {
-                for (int r = range.begin(); r < range.end(); ++r) {
-                    Rgb g = Rgb::Zero();
-                    for (const Link& l : st.links[r]) {
-                        g += (double(l.formFactor) * double(l.visibility)) * b[l.source];
-                    }
-                    st.elements[r].gathered = g;
-                }
-            });
+        tbb::parallel_for(tbb::blocked_range<int>(0, n + nc, 256),
+                          [&](const tbb::blocked_range<int>& range) {
+                              for (int i = range.begin(); i < range.end(); ++i) {
+                                  if (i < n) {
+                                      st.elements[i].gathered = gather(st.links[i]);
+                                  } else {
+                                      st.clusters[i - n].gathered = gather(st.clusterLinks[i - n]);
+                                  }
+                              }
+                          });
+        for (int c = 0; c < nc; ++c) {
+            const int p = st.clusters[c].parent;
+            above[c] = (p >= 0 ? above[p] : Rgb::Zero()) + st.clusters[c].gathered;
+        }
         tbb::parallel_for(tbb::blocked_range<int>(0, st.numRoots, 1),
                           [&](const tbb::blocked_range<int>& range) {
                               for (int root = range.begin(); root < range.end(); ++root) {
+                                  const Rgb h = st.rootCluster.empty()
+                                                    ? Rgb::Zero()
+                                                    : above[st.rootCluster[root]];
                                   double c = 0;
-                                  pushPull(st.elements, root, Rgb::Zero(), c);
+                                  pushPull(st.elements, root, h, c);
                                   change[root] = c;
                               }
                           });
     });
+    pullClusters(st);
     double maxChange = 0, maxB = 0;
     for (int root = 0; root < st.numRoots; ++root) maxChange = std::max(maxChange, change[root]);
     for (const Element& e : st.elements) {

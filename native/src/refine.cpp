@@ -19,48 +19,18 @@
 #include <cstdint>
 #include <limits>
 
+#include "cluster.h"
 #include "formfactor_internal.h"
+#include "sampling.h"
 #include "state.h"
 
 namespace hirad {
 
 namespace {
 
-// SplitMix64 (Steele, Lea, Flood 2014): a tiny, well-mixed deterministic RNG.
-struct SplitMix64 {
-    std::uint64_t x;
-    std::uint64_t next() {
-        std::uint64_t z = (x += 0x9E3779B97F4A7C15ull);
-        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-        z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-        return z ^ (z >> 31);
-    }
-    double uniform() { return (next() >> 11) * (1.0 / 9007199254740992.0); }
-};
-
-// Stratified N-rooks samples in [0,1)^2: one per row and column.
-void nRooks(SplitMix64& rng, int n, double* s, double* t) {
-    int perm[1024];
-    for (int i = 0; i < n; ++i) perm[i] = i;
-    // A uniform index in [0, i] by a multiply and shift (Lemire 2019), not
-    // a division.
-    for (int i = n - 1; i > 0; --i) {
-        const auto j = static_cast<int>((unsigned __int128)(rng.next()) * unsigned(i + 1) >> 64);
-        std::swap(perm[i], perm[j]);
-    }
-    for (int i = 0; i < n; ++i) {
-        s[i] = (i + rng.uniform()) / n;
-        t[i] = (perm[i] + rng.uniform()) / n;
-    }
-}
-
-// Per-task tallies, added to the solver's atomics once per task.
-struct RayCounter {
-    std::int64_t count = 0;
-    std::int64_t nanoseconds = 0;
-};
-
-enum Action : std::uint8_t { kKeep = 0, kSplitReceiver = 1, kSplitSource = 2 };
+// kSplitBoth: a cluster's link to itself becomes its children's links to
+// each other.
+enum Action : std::uint8_t { kKeep = 0, kSplitReceiver = 1, kSplitSource = 2, kSplitBoth = 3 };
 
 // Point form factors at an element's quadrature points: to `target` from
 // e's points (toTarget) and the spread of those values.
@@ -230,6 +200,12 @@ bool makeLink(const SolverState& st, int ri, int si, Link& out, RayCounter& rays
     return true;
 }
 
+// A link receiver <- source between any two nodes (elements or clusters).
+bool makeNodeLink(const SolverState& st, int ri, int si, Link& out, RayCounter& rays) {
+    if (isCluster(ri) || isCluster(si)) return makeClusterLink(st, ri, si, out, rays);
+    return makeLink(st, ri, si, out, rays);
+}
+
 // True when some corner of b lies strictly in front of a's plane.
 bool anyCornerInFront(const Element& a, const Element& b) {
     const double tol = 1e-9 * std::sqrt(std::max(a.area, b.area));
@@ -240,6 +216,10 @@ bool anyCornerInFront(const Element& a, const Element& b) {
 }
 
 bool canSplit(const SolverState& st, const Element& e) { return e.area >= 4 * st.minArea; }
+
+bool canSplitNode(const SolverState& st, int node) {
+    return isCluster(node) || canSplit(st, st.elements[node]);
+}
 
 // The refinement oracle: BF refinement (Hanrahan et al. 1991, §4) weighted
 // by each link's uncertainty. A link's error estimate is the power it brings
@@ -292,42 +272,80 @@ LinkError linkError(const SolverState& st, const Element& r, const Link& l) {
     return e;
 }
 
+// The oracle for a link with a cluster at either end. Its transfer is
+// bounded by rho_r * B_s * A_r * min(1, A_s / (pi g^2)), g the gap between
+// the two bounding spheres (every cosine taken as 1), and its uncertainty is
+// the link's variation (the kernel's spread over the spheres plus the
+// clusters' orientation models), or 1 where the shadow rays disagree or no
+// sampled pair faced: the error is their product, capped at the bound.
+// Spheres that meet cannot be linked. The larger node splits (a cluster into
+// its children), or the other where the larger is a patch at the area limit.
+LinkError clusterLinkError(const SolverState& st, int r, const Link& l) {
+    const int s = l.source;
+    if (r == s) return {std::numeric_limits<double>::infinity(), kSplitBoth, 0.0};
+    const bool splitR = canSplitNode(st, r), splitS = canSplitNode(st, s);
+    const double rr = nodeRadius(st, r), rs = nodeRadius(st, s);
+    const Action larger = splitR && (!splitS || rr >= rs) ? kSplitReceiver : kSplitSource;
+    const double gap = (nodeCentroid(st, s) - nodeCentroid(st, r)).norm() - rr - rs;
+    if (gap <= 0 || st.settings.bfEpsilon == 0) {
+        return {std::numeric_limits<double>::infinity(), larger, 0.0};
+    }
+    const double bound = (nodeReflectance(st, r) * nodeRadiosity(st, s)).maxCoeff() *
+                         nodeArea(st, r) * std::min(1.0, nodeArea(st, s) / (M_PI * gap * gap));
+    const bool shadow = (l.visibility > 0 && l.visibility < 1) || l.horizon;
+    const double u = shadow ? 1.0
+                            : std::min(1.0, double(std::max(l.receiverVariation,
+                                                            l.sourceVariation)));
+    return {bound * u, larger, 0.0};
+}
+
+// The refinement flag of a link's source in an incremental update.
+std::uint8_t sourceFlag(const SolverState& st, int node) {
+    if (!isCluster(node)) return st.refineSource[node];
+    return st.clusterRefineSource.empty() ? kRefineNone : st.clusterRefineSource[~node];
+}
+
 // Fills actions (one per link of receiver ri; left empty when all stay).
 // Shadow boundaries crossing a receiver are coherent across its links (one
 // wall blocks every piece of a finely split light), so they also count
 // together: when their sum is over the threshold, all of them split the
 // receiver.
 void decideReceiver(const SolverState& st, int ri, std::vector<std::uint8_t>& actions) {
-    const Element& r = st.elements[ri];
-    const std::vector<Link>& ls = st.links[ri];
+    const bool clusterReceiver = isCluster(ri);
+    const std::vector<Link>& ls = nodeLinks(st, ri);
     const double threshold = st.settings.bfEpsilon * st.emittedPower;
-    if (!st.refineSource.empty()) {
+    const bool incremental = !st.refineSource.empty();
+    if (incremental) {
         // An incremental update refines only the flagged sources' links.
         bool any = false;
-        for (const Link& l : ls) any = any || st.refineSource[l.source] != kRefineNone;
+        for (const Link& l : ls) any = any || sourceFlag(st, l.source) != kRefineNone;
         if (!any) return;
     }
+    const bool receiverLeaf = !clusterReceiver && st.elements[ri].leaf();
     thread_local std::vector<LinkError> errs;
     errs.resize(ls.size());
     double shadowSum = 0;
     for (size_t k = 0; k < ls.size(); ++k) {
-        const std::uint8_t flag =
-            st.refineSource.empty() ? kRefineBoth : st.refineSource[ls[k].source];
-        if (flag == kRefineNone || (flag == kRefineReceiverOnly && !st.receiverSplits)) {
+        const std::uint8_t flag = incremental ? sourceFlag(st, ls[k].source) : kRefineBoth;
+        // A cluster receiver splits into nodes that exist: always allowed.
+        const bool receiverMay = st.receiverSplits || clusterReceiver;
+        if (flag == kRefineNone || (flag == kRefineReceiverOnly && !receiverMay)) {
             errs[k] = LinkError{0.0, kKeep, 0.0};
             continue;
         }
-        errs[k] = linkError(st, r, ls[k]);
+        errs[k] = clusterReceiver || isCluster(ls[k].source)
+                      ? clusterLinkError(st, ri, ls[k])
+                      : linkError(st, st.elements[ri], ls[k]);
         if (flag == kRefineReceiverOnly && errs[k].action != kSplitReceiver) {
             errs[k] = LinkError{0.0, kKeep, 0.0};
             continue;
         }
-        if (!st.receiverSplits && errs[k].action == kSplitReceiver && r.leaf()) {
+        if (!st.receiverSplits && errs[k].action == kSplitReceiver && receiverLeaf) {
             // AR keeps the other patches' quadtrees as they are (paper §3.1),
             // but its links may move onto children they already have: no new
             // elements, and the light reaches them at the base's resolution
             // (bench_dynamic: AR's point error 3.0% -> 2.3% on step 1).
-            errs[k].action = canSplit(st, st.elements[ls[k].source]) ? kSplitSource : kKeep;
+            errs[k].action = canSplitNode(st, ls[k].source) ? kSplitSource : kKeep;
             errs[k].receiverShadow = 0;
         }
         shadowSum += errs[k].receiverShadow;
@@ -377,6 +395,15 @@ void markContacts(SolverState& st, int first, int last) {
 void linkRoots(SolverState& st, tbb::task_arena& arena) {
     const int n = st.numRoots;
     st.links.assign(st.elements.size(), {});
+    if (!st.clusters.empty()) {
+        // Clustered: everything starts as the top cluster's light onto itself.
+        st.clusterLinks.assign(st.clusters.size(), {});
+        Link self;
+        RayCounter rays;
+        makeClusterLink(st, ~0, ~0, self, rays);
+        st.clusterLinks[0].push_back(self);
+        return;
+    }
     chunkedFor(st, arena, n, 1, [&](const tbb::blocked_range<int>& range) {
         RayFpuScope fpu;
         RayCounter rays;
@@ -397,10 +424,17 @@ void linkRoots(SolverState& st, tbb::task_arena& arena) {
 
 namespace {
 
-// Keeps receiver r's link list in the journal before its first change.
+// Keeps node r's link list in the journal before its first change.
 void saveLinks(SolverState& st, int r) {
     ArJournal* j = st.journal;
-    if (j == nullptr || r >= j->elementsBefore || j->saved[r]) return;
+    if (j == nullptr) return;
+    if (isCluster(r)) {
+        if (j->clusterSaved[~r]) return;
+        j->clusterSaved[~r] = 1;
+        j->oldClusterLinks[~r] = st.clusterLinks[~r];
+        return;
+    }
+    if (r >= j->elementsBefore || j->saved[r]) return;
     j->saved[r] = 1;
     j->oldLinks[r] = st.links[r];
 }
@@ -408,8 +442,11 @@ void saveLinks(SolverState& st, int r) {
 }  // namespace
 
 bool refinePass(SolverState& st, tbb::task_arena& arena) {
+    // Receivers are the elements [0, n) and then the clusters.
     const int n = static_cast<int>(st.elements.size());
-    std::vector<std::vector<std::uint8_t>> actions(n);
+    const int nc = static_cast<int>(st.clusters.size());
+    auto nodeOf = [n](int i) { return i < n ? i : ~(i - n); };
+    std::vector<std::vector<std::uint8_t>> actions(n + nc);
     std::vector<std::atomic<std::uint8_t>> split(n);
     for (auto& a : split) a.store(0, std::memory_order_relaxed);
     std::atomic<bool> any{false};
@@ -417,16 +454,18 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
     // 1. Decide, per receiver.
     arena.execute([&] {
         tbb::parallel_for(
-            tbb::blocked_range<int>(0, n, 64), [&](const tbb::blocked_range<int>& range) {
-                for (int ri = range.begin(); ri < range.end(); ++ri) {
-                    decideReceiver(st, ri, actions[ri]);
-                    if (actions[ri].empty()) continue;
-                    const auto& ls = st.links[ri];
+            tbb::blocked_range<int>(0, n + nc, 64), [&](const tbb::blocked_range<int>& range) {
+                for (int i = range.begin(); i < range.end(); ++i) {
+                    const int ri = nodeOf(i);
+                    decideReceiver(st, ri, actions[i]);
+                    if (actions[i].empty()) continue;
+                    any.store(true, std::memory_order_relaxed);
+                    const auto& ls = nodeLinks(st, ri);
                     for (size_t k = 0; k < ls.size(); ++k) {
-                        if (actions[ri][k] == kKeep) continue;
-                        const int target = actions[ri][k] == kSplitReceiver ? ri : ls[k].source;
-                        split[target].store(1, std::memory_order_relaxed);
-                        any.store(true, std::memory_order_relaxed);
+                        if (actions[i][k] == kKeep || actions[i][k] == kSplitBoth) continue;
+                        const int target = actions[i][k] == kSplitReceiver ? ri : ls[k].source;
+                        // Clusters have their children already.
+                        if (!isCluster(target)) split[target].store(1, std::memory_order_relaxed);
                     }
                 }
             });
@@ -448,36 +487,60 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
     // list and pushed[c] for r's own children c (whose only parent is r);
     // pushed links join their receivers' lists after the parallel loop, since
     // an older child may be a receiver being rewritten by another task.
-    std::vector<std::vector<Link>> pushed(st.elements.size());
-    chunkedFor(st, arena, n, 16, [&](const tbb::blocked_range<int>& range) {
+    std::vector<std::vector<Link>> pushed(st.elements.size()), pushedToClusters(nc);
+    auto pushTo = [&](int node) -> std::vector<Link>& {
+        return isCluster(node) ? pushedToClusters[~node] : pushed[node];
+    };
+    chunkedFor(st, arena, n + nc, 16, [&](const tbb::blocked_range<int>& range) {
         RayFpuScope fpu;
         RayCounter rays;
-        for (int ri = range.begin(); ri < range.end(); ++ri) {
-            if (actions[ri].empty()) continue;
+        int kids[32], sourceKids[32];
+        for (int i = range.begin(); i < range.end(); ++i) {
+            if (actions[i].empty()) continue;
+            const int ri = nodeOf(i);
             saveLinks(st, ri);  // this task owns ri's slot
+            std::vector<Link>& list = nodeLinks(st, ri);
             std::vector<Link> kept;
-            std::vector<Link> old = std::move(st.links[ri]);
+            std::vector<Link> old = std::move(list);
             kept.reserve(old.size());
             for (size_t k = 0; k < old.size(); ++k) {
                 const Link& l = old[k];
-                const int first = actions[ri][k] == kSplitReceiver
-                                      ? st.elements[ri].firstChild
-                                      : st.elements[l.source].firstChild;
-                if (actions[ri][k] == kKeep) {
-                    kept.push_back(l);
-                } else if (actions[ri][k] == kSplitReceiver) {
-                    for (int c = first; c < first + 4; ++c) {
-                        Link nl;
-                        if (makeLink(st, c, l.source, nl, rays)) pushed[c].push_back(nl);
+                Link nl;
+                switch (actions[i][k]) {
+                    case kKeep:
+                        kept.push_back(l);
+                        break;
+                    case kSplitReceiver: {
+                        const int m = nodeChildren(st, ri, kids);
+                        for (int c = 0; c < m; ++c) {
+                            if (makeNodeLink(st, kids[c], l.source, nl, rays))
+                                pushTo(kids[c]).push_back(nl);
+                        }
+                        break;
                     }
-                } else {
-                    for (int c = first; c < first + 4; ++c) {
-                        Link nl;
-                        if (makeLink(st, ri, c, nl, rays)) kept.push_back(nl);
+                    case kSplitSource: {
+                        const int m = nodeChildren(st, l.source, sourceKids);
+                        for (int c = 0; c < m; ++c) {
+                            if (makeNodeLink(st, ri, sourceKids[c], nl, rays)) kept.push_back(nl);
+                        }
+                        break;
+                    }
+                    case kSplitBoth: {
+                        // A cluster's light onto itself: its children's onto
+                        // each other (a planar patch does not see itself).
+                        const int m = nodeChildren(st, ri, kids);
+                        for (int a = 0; a < m; ++a) {
+                            for (int b = 0; b < m; ++b) {
+                                if (a == b && !isCluster(kids[a])) continue;
+                                if (makeNodeLink(st, kids[a], kids[b], nl, rays))
+                                    pushTo(kids[a]).push_back(nl);
+                            }
+                        }
+                        break;
                     }
                 }
             }
-            st.links[ri] = std::move(kept);
+            list = std::move(kept);
         }
         st.rays += rays.count;
         st.rayNanoseconds += rays.nanoseconds;
@@ -486,6 +549,13 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
         if (!pushed[c].empty()) {
             saveLinks(st, static_cast<int>(c));
             st.links[c].insert(st.links[c].end(), pushed[c].begin(), pushed[c].end());
+        }
+    }
+    for (int c = 0; c < nc; ++c) {
+        if (!pushedToClusters[c].empty()) {
+            saveLinks(st, ~c);
+            st.clusterLinks[c].insert(st.clusterLinks[c].end(), pushedToClusters[c].begin(),
+                                      pushedToClusters[c].end());
         }
     }
     return true;
@@ -545,13 +615,29 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             Element& leaf = st.elements[li];
             if (!leaf.leaf()) continue;
             Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
+            // Light from clusters is taken as it comes (both sums alike).
+            auto fromCluster = [&](const Link& l) {
+                const Rgb t = double(l.formFactor) * l.visibility * nodeRadiosity(st, l.source);
+                hierarchical += t;
+                exact += t;
+            };
             for (const Link& l : st.links[li]) {
+                if (isCluster(l.source)) {
+                    fromCluster(l);
+                    continue;
+                }
                 const Rgb t = double(l.formFactor) * l.visibility * st.elements[l.source].radiosity;
                 hierarchical += t;
                 exact += double(l.visibility) * exactFrom(leaf, l, double(l.formFactor));
             }
+            int root = li;
             for (int a = leaf.parent; a >= 0; a = st.elements[a].parent) {
+                root = a;
                 for (const Link& l : st.links[a]) {
+                    if (isCluster(l.source)) {
+                        fromCluster(l);
+                        continue;
+                    }
                     const Element& src = st.elements[l.source];
                     const Rgb b = double(l.visibility) * src.radiosity;
                     hierarchical += double(l.formFactor) * b;
@@ -561,6 +647,11 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                                          ? double(l.formFactor)
                                          : meanFormFactor(leaf, src);
                     exact += double(l.visibility) * exactFrom(leaf, l, f);
+                }
+            }
+            if (!st.rootCluster.empty()) {
+                for (int c = st.rootCluster[root]; c >= 0; c = st.clusters[c].parent) {
+                    for (const Link& l : st.clusterLinks[c]) fromCluster(l);
                 }
             }
             for (int c = 0; c < 3; ++c) {

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "cluster.h"
 #include "dynamic.h"
 #include "reconstruct.h"
 #include "state.h"
@@ -42,13 +43,21 @@ void countStats(const SolverState& st, SolverStats& s) {
     for (const Element& e : st.elements) s.leaves += e.leaf() ? 1 : 0;
     s.links = 0;
     std::int64_t linkCapacity = 0;
-    for (const auto& l : st.links) {
-        s.links += static_cast<std::int64_t>(l.size());
-        linkCapacity += static_cast<std::int64_t>(l.capacity());
+    for (const auto* lists : {&st.links, &st.clusterLinks}) {
+        for (const auto& l : *lists) {
+            s.links += static_cast<std::int64_t>(l.size());
+            linkCapacity += static_cast<std::int64_t>(l.capacity());
+        }
     }
+    s.clusters = static_cast<std::int64_t>(st.clusters.size());
     s.rays = st.rays.load();
-    s.elementBytes = static_cast<std::int64_t>(st.elements.capacity() * sizeof(Element) +
-                                               st.links.capacity() * sizeof(std::vector<Link>));
+    s.elementBytes = static_cast<std::int64_t>(
+        st.elements.capacity() * sizeof(Element) + st.links.capacity() * sizeof(std::vector<Link>) +
+        st.clusters.capacity() * sizeof(Cluster) +
+        st.clusterLinks.capacity() * sizeof(std::vector<Link>) +
+        (st.clusterChildren.capacity() + st.clusterRoots.capacity() + st.rootCluster.capacity()) *
+            sizeof(int) +
+        st.clusterRootArea.capacity() * sizeof(double));
     s.linkBytes = linkCapacity * static_cast<std::int64_t>(sizeof(Link));
     s.peakMemoryBytes = peakResidentBytes();
 }
@@ -106,6 +115,7 @@ std::unique_ptr<SolverState> buildState(const Scene& scene, const SolverSettings
     st->rayOffset = 1e-5 * diag;
     st->visibility = makeEmbreeVisibility(triangles);
     markContacts(*st, 0, st->numRoots);
+    if (wantsClusters(settings, st->numRoots)) buildClusters(*st);
 
     // Naive for masks: the face's quadtrees refined uniformly to the finest
     // element size, each leaf emitting its coverage of the mask.
@@ -135,6 +145,7 @@ std::unique_ptr<SolverState> buildState(const Scene& scene, const SolverSettings
     for (int f : litFaces) setFaceEmission(*st, f, lights);
     updateEmittedPower(*st);
     for (Element& e : st->elements) e.radiosity = e.emission;
+    pullClusters(*st);
     return st;
 }
 
@@ -268,6 +279,7 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
     // The mesh is final: give back the link lists' growth slack (a third of
     // their storage: 36 bytes a link before, sizeof(Link) = 24 after).
     for (auto& l : st->links) l.shrink_to_fit();
+    for (auto& l : st->clusterLinks) l.shrink_to_fit();
     st->links.shrink_to_fit();
     st->elements.shrink_to_fit();
     SolverStats& s = st->stats;
@@ -726,6 +738,7 @@ std::vector<LinkInfo> Solver::linkInfo() const {
     std::vector<LinkInfo> out;
     for (size_t r = 0; r < st.links.size(); ++r) {
         for (const Link& l : st.links[r]) {
+            if (isCluster(l.source)) continue;  // patch links only: ids index elementInfo()
             out.push_back(LinkInfo{static_cast<int>(r), l.source, l.formFactor, l.visibility});
         }
     }

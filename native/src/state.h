@@ -34,6 +34,31 @@ struct LightRecord {
     Rgb emission = Rgb::Zero();
 };
 
+// Node ids: a link's source, and a receiver during refinement, is an element
+// (id >= 0) or a cluster (id < 0: cluster ~id).
+inline bool isCluster(int node) { return node < 0; }
+
+// A cluster of root patches, a node of the cluster hierarchy above the
+// quadtrees (Smits, Arvo, Greenberg 1994; Sillion 1995). It sends and
+// receives as a whole along cluster links: as a source, its patches' power
+// leaves its centroid with the intensity of their projected area; as a
+// receiver, what it gathers is pushed down to every patch under it.
+struct Cluster {
+    Vec3 centroid = Vec3::Zero();  // area-weighted centroid of its patches
+    double radius = 0;             // of a sphere about centroid holding its patches
+    double area = 0;               // sum of its patches' (one-sided) areas
+    Vec3 areaNormal = Vec3::Zero();                   // sum of A_i n_i
+    Eigen::Matrix3d normalSpread = Eigen::Matrix3d::Zero();  // sum of A_i n_i n_i^T
+    Rgb reflectance = Rgb::Zero();  // the largest of its patches', per channel
+    Rgb radiosity = Rgb::Zero();    // area mean of its patches' radiosity
+    Rgb gathered = Rgb::Zero();     // irradiance gathered over its own links
+    int parent = -1;                // cluster id; -1 for the top cluster
+    int firstChild = 0;             // children: SolverState::clusterChildren[first, first + num)
+    int numChildren = 0;
+    int firstRoot = 0;  // the root patches under it: SolverState::clusterRoots[first, first + num)
+    int numRoots = 0;
+};
+
 // Values of SolverState::refineSource.
 constexpr std::uint8_t kRefineNone = 0;
 constexpr std::uint8_t kRefineReceiverOnly = 1;  // links may split their receivers only
@@ -49,6 +74,8 @@ struct ArJournal {
     int elementsBefore = 0;
     std::vector<std::uint8_t> saved;          // per old element: its list is kept below
     std::vector<std::vector<Link>> oldLinks;  // per old element, when saved
+    std::vector<std::uint8_t> clusterSaved;   // the same for the clusters' link lists
+    std::vector<std::vector<Link>> oldClusterLinks;
     bool changed() const;
 };
 
@@ -66,6 +93,16 @@ struct SolverState {
 
     // links[r]: the links along which element r gathers.
     std::vector<std::vector<Link>> links;
+
+    // The cluster hierarchy (cluster.h); all empty for an unclustered solve.
+    // clusters[0] is the top; a cluster comes after its parent.
+    std::vector<Cluster> clusters;
+    std::vector<int> clusterChildren;  // node ids (root patches and clusters)
+    std::vector<int> clusterRoots;     // root ids, each cluster's a contiguous range
+    std::vector<double> clusterRootArea;  // prefix sums of root area over clusterRoots
+    std::vector<int> rootCluster;         // per root patch: the cluster holding it
+    std::vector<std::vector<Link>> clusterLinks;  // the links along which cluster c gathers
+    std::vector<std::uint8_t> clusterRefineSource;  // as refineSource, per cluster
 
     std::unique_ptr<Visibility> visibility;
     double minArea = 0;       // element area limit in force, scene units^2
@@ -104,7 +141,8 @@ void chunkedFor(const SolverState& s, tbb::task_arena& arena, int n, int grain, 
 // few segments across each, just above its surface.
 void markContacts(SolverState& s, int first, int last);
 
-// refine.cpp: links between all root pairs that can face each other.
+// refine.cpp: the initial links. Unclustered, between all root pairs that
+// can face each other; clustered, the top cluster's link to itself.
 void linkRoots(SolverState& s, tbb::task_arena& arena);
 
 // refine.cpp: one pass of BF refinement over every link (Hanrahan et al.

@@ -50,6 +50,25 @@ class RayPackets {
 std::unique_ptr<RayPackets> makeEmbreeRayPackets(const std::vector<std::array<float, 3>>& vertices,
                                                  const std::vector<std::array<int, 3>>& triangles);
 
+// A bounding volume hierarchy over axis-aligned boxes, built by Embree's SAH
+// builder (rtcBuildBVH). nodes[0] is the root, and every node comes after its
+// parent (preorder). Node k's children are items[first, first + count): an
+// item >= 0 is a box index, an item < 0 is node ~item. Every box is the child
+// of exactly one node; a node has 2 or more children (with one box the root
+// holds it alone). Empty for no boxes.
+struct BoxTree {
+    struct Node {
+        int first = 0;
+        int count = 0;
+    };
+    std::vector<Node> nodes;
+    std::vector<int> items;
+};
+
+// boxes: per box lower x, y, z then upper x, y, z (scene units). maxLeafSize
+// in [1, 32]: the most boxes that may sit under one node side by side.
+BoxTree buildBoxTree(const std::vector<std::array<float, 6>>& boxes, int maxLeafSize);
+
 // Sets flush-to-zero / denormals-are-zero for the ray caster on this thread
 // and restores the previous FPU mode when it goes out of scope, so the host
 // (Python, Blender) never sees a changed mode.

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstddef>
 #include <limits>
+#include <new>
 #include <stdexcept>
 #include <string>
 
@@ -215,6 +216,107 @@ class EmbreeRayPackets final : public RayPackets {
 };
 
 }  // namespace
+
+namespace {
+
+// The builder's nodes, in its thread-local memory until copied to a BoxTree.
+struct BuildNode {
+    bool leaf = false;
+    unsigned count = 0;
+    void* children[RTC_BUILD_MAX_PRIMITIVES_PER_LEAF > 8 ? RTC_BUILD_MAX_PRIMITIVES_PER_LEAF : 8];
+    unsigned prims[RTC_BUILD_MAX_PRIMITIVES_PER_LEAF];
+};
+
+void* createNode(RTCThreadLocalAllocator alloc, unsigned count, void*) {
+    auto* n = new (rtcThreadLocalAlloc(alloc, sizeof(BuildNode), 16)) BuildNode;
+    n->count = count;
+    return n;
+}
+
+void setNodeChildren(void* node, void** children, unsigned count, void*) {
+    auto* n = static_cast<BuildNode*>(node);
+    for (unsigned k = 0; k < count; ++k) n->children[k] = children[k];
+    n->count = count;
+}
+
+void setNodeBounds(void*, const RTCBounds**, unsigned, void*) {}
+
+void* createLeaf(RTCThreadLocalAllocator alloc, const RTCBuildPrimitive* prims, size_t count,
+                 void*) {
+    auto* n = new (rtcThreadLocalAlloc(alloc, sizeof(BuildNode), 16)) BuildNode;
+    n->leaf = true;
+    n->count = unsigned(count);
+    for (size_t k = 0; k < count; ++k) n->prims[k] = prims[k].primID;
+    return n;
+}
+
+// Appends node `at`'s children to the tree: a one-box leaf becomes the box
+// itself, a leaf of several boxes or an inner node a node of its own.
+void copyChildren(const BuildNode* node, BoxTree& tree, int at) {
+    std::vector<std::pair<const BuildNode*, int>> pending;  // (inner child, its node id)
+    const int first = static_cast<int>(tree.items.size());
+    tree.nodes[at] = {first, 0};
+    auto addItem = [&](int item) {
+        tree.items.push_back(item);
+        ++tree.nodes[at].count;
+    };
+    if (node->leaf) {
+        for (unsigned k = 0; k < node->count; ++k) addItem(int(node->prims[k]));
+        return;
+    }
+    for (unsigned k = 0; k < node->count; ++k) {
+        const auto* c = static_cast<const BuildNode*>(node->children[k]);
+        if (c->leaf && c->count == 1) {
+            addItem(int(c->prims[0]));
+        } else {
+            const int id = static_cast<int>(tree.nodes.size());
+            tree.nodes.push_back({});
+            addItem(~id);
+            pending.push_back({c, id});
+        }
+    }
+    for (const auto& [c, id] : pending) copyChildren(c, tree, id);
+}
+
+}  // namespace
+
+BoxTree buildBoxTree(const std::vector<std::array<float, 6>>& boxes, int maxLeafSize) {
+    BoxTree tree;
+    if (boxes.empty()) return tree;
+    std::vector<RTCBuildPrimitive> prims(boxes.size());
+    for (size_t i = 0; i < boxes.size(); ++i) {
+        const auto& b = boxes[i];
+        prims[i] = {b[0], b[1], b[2], 0u, b[3], b[4], b[5], unsigned(i)};
+    }
+    RTCDevice device = rtcNewDevice("verbose=0");
+    if (!device) throw std::runtime_error("hirad: Embree device creation failed");
+    RTCBVH bvh = rtcNewBVH(device);
+    RTCBuildArguments args = rtcDefaultBuildArguments();
+    args.buildQuality = RTC_BUILD_QUALITY_MEDIUM;
+    args.maxBranchingFactor = 2;
+    args.maxDepth = 64;
+    args.minLeafSize = 1;
+    args.maxLeafSize = unsigned(std::clamp(maxLeafSize, 1, int(RTC_BUILD_MAX_PRIMITIVES_PER_LEAF)));
+    args.bvh = bvh;
+    args.primitives = prims.data();
+    args.primitiveCount = prims.size();
+    args.primitiveArrayCapacity = prims.size();
+    args.createNode = createNode;
+    args.setNodeChildren = setNodeChildren;
+    args.setNodeBounds = setNodeBounds;
+    args.createLeaf = createLeaf;
+    const auto* root = static_cast<const BuildNode*>(rtcBuildBVH(&args));
+    if (root == nullptr || rtcGetDeviceError(device) != RTC_ERROR_NONE) {
+        rtcReleaseBVH(bvh);
+        rtcReleaseDevice(device);
+        throw std::runtime_error("hirad: Embree BVH build failed");
+    }
+    tree.nodes.push_back({});
+    copyChildren(root, tree, 0);
+    rtcReleaseBVH(bvh);  // frees the builder's nodes
+    rtcReleaseDevice(device);
+    return tree;
+}
 
 std::unique_ptr<RayPackets> makeEmbreeRayPackets(const std::vector<std::array<float, 3>>& vertices,
                                                  const std::vector<std::array<int, 3>>& triangles) {

@@ -15,7 +15,7 @@ from conftest import small_room
 STATS_KEYS = {"input_faces", "skipped_faces", "root_patches", "elements", "leaves", "links",
               "rays", "iterations", "sweeps", "seconds", "link_seconds", "gather_seconds",
               "ray_cpu_seconds", "last_update_seconds", "last_update_method",
-              "elements_added", "links_added",
+              "elements_added", "links_added", "clusters",
               "min_area", "last_change", "threads", "element_bytes", "link_bytes",
               "bytes_per_element", "bytes_per_link", "peak_memory_bytes"}
 SCENES_DIR = os.path.join(os.path.dirname(__file__), os.pardir, os.pardir, "scenes")

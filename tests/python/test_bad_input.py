@@ -115,6 +115,8 @@ def test_scene_index_errors():
         (dict(seed=-1), "seed must be >= 0"),
         (dict(seed=1.5), "seed must be an integer"),
         (dict(seed=2**64), "seed .* does not fit"),
+        (dict(clustering="on"), "clustering .* must be True, False or 'auto'"),
+        (dict(clustering=1), "clustering .* must be True, False or 'auto'"),
         (dict(bf_epsilonn=1e-3), "unknown setting 'bf_epsilonn'"),
     ],
 )
@@ -130,10 +132,10 @@ def test_solver_settings_accepted():
     add(scene)
     s = _hirad.Solver(scene, bf_epsilon=0, min_area=None, visibility_rays=16.0,
                       max_iterations=np.int64(5), tolerance=np.float32(1e-3), threads=1,
-                      seed=2**64 - 1)
+                      seed=2**64 - 1, clustering=True)
     assert s.settings() == {"bf_epsilon": 0.0, "min_area": None, "visibility_rays": 16,
                             "max_iterations": 5, "tolerance": pytest.approx(1e-3),
-                            "threads": 1, "seed": 2**64 - 1}
+                            "threads": 1, "seed": 2**64 - 1, "clustering": True}
     # The settings dict rebuilds an equal solver.
     assert _hirad.Solver(scene, **s.settings()).settings() == s.settings()
     with pytest.raises(TypeError):

@@ -54,4 +54,5 @@ def test_default_settings_mirror_solver_settings():
         "tolerance": 1e-4,
         "threads": 0,
         "seed": 1,
+        "clustering": "auto",
     }
