@@ -125,6 +125,8 @@ void buildClusters(SolverState& s) {
             }
         }
         cl.centroid = cl.area > 0 ? Vec3(cl.centroid / cl.area) : Vec3::Zero();
+        cl.orientationUncertainty =
+            cl.area > 0 ? std::clamp(1.0 - cl.areaNormal.norm() / cl.area, 0.0, 1.0) : 0.0;
         cl.radius = 0;
         for (int k = cl.firstChild; k < cl.firstChild + cl.numChildren; ++k) {
             const int child = s.clusterChildren[k];
@@ -188,8 +190,7 @@ double projectedArea(const SolverState& s, int node, const Vec3& w) {
 
 double orientationUncertainty(const SolverState& s, int node) {
     if (!isCluster(node)) return 0.0;
-    const Cluster& c = s.clusters[~node];
-    return c.area > 0 ? std::clamp(1.0 - c.areaNormal.norm() / c.area, 0.0, 1.0) : 0.0;
+    return s.clusters[~node].orientationUncertainty;
 }
 
 double sphereVariation(double distance, double radii) {

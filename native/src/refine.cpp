@@ -569,6 +569,51 @@ constexpr double kSmoothKernelVariation = 0.1;
 // source's radiosity distribution (see exactFrom below).
 constexpr int kSourceDepth = 3;
 
+// Below this ratio of a cluster's radius to its distance from a leaf, its
+// light at the leaf is taken from its centroid (see clusterLightAt); below
+// kLeafFarRatio of the leaf's radius to a patch's distance, a patch's light is
+// taken at the leaf's centre rather than averaged over the leaf. Chosen on
+// the closed box of 1,536 faces (tests/python/test_clustering.py): 0.15 and
+// 0.3 leave 0.6% of error there, 0.3 and 0.15 1.5%, at a similar cost.
+constexpr double kFarRadiusRatio = 0.15;
+constexpr double kLeafFarRatio = 0.3;
+
+// The light (per unit radiosity times radiosity: irradiance in radiance
+// units) that node `node` sends to the leaf's centroid, facing along the
+// leaf's normal, visibility left out. A cluster far enough away sends from
+// its centroid by its projected area; a nearer one sums its children's; a
+// patch sends by its mean form factor over the leaf.
+Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius, int node) {
+    if (!isCluster(node)) {
+        const Element& e = st.elements[node];
+        // From afar the kernel hardly varies over the leaf: its centre will do.
+        const double dist = (e.centroid - leaf.centroid).norm();
+        const double f = leafRadius < kLeafFarRatio * dist
+                             ? pointToPolygonFormFactor(leaf.centroid, leaf.normal, e.corners,
+                                                        e.numCorners, e.normal)
+                             : meanFormFactor(leaf, e);
+        return f * e.radiosity;
+    }
+    const Cluster& c = st.clusters[~node];
+    const Vec3 d = c.centroid - leaf.centroid;
+    const double dist = d.norm();
+    // The projected-area model is exact for coplanar patches only: mixed
+    // orientations must be further off.
+    const double far = orientationUncertainty(st, node) > 0.01 ? 0.5 * kFarRadiusRatio
+                                                                : kFarRadiusRatio;
+    if (c.radius < far * dist) {
+        const Vec3 w = d / dist;
+        const double cosR = leaf.normal.dot(w);
+        if (cosR <= 0) return Rgb::Zero();
+        return projectedArea(st, node, -w) * cosR / (M_PI * dist * dist) * c.radiosity;
+    }
+    Rgb sum = Rgb::Zero();
+    for (int k = c.firstChild; k < c.firstChild + c.numChildren; ++k) {
+        sum += clusterLightAt(st, leaf, leafRadius, st.clusterChildren[k]);
+    }
+    return sum;
+}
+
 void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
     // What link l brings to `leaf` with the leaf's own mean form factor
@@ -615,11 +660,15 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             Element& leaf = st.elements[li];
             if (!leaf.leaf()) continue;
             Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
-            // Light from clusters is taken as it comes (both sums alike).
+            const double leafRadius = nodeRadius(st, li);
+            // A cluster's light at the leaf's own point and normal: a
+            // receiving cluster gives all its patches the same irradiance,
+            // whichever way they face, and a source cluster's projected-area
+            // model is only right from afar.
             auto fromCluster = [&](const Link& l) {
                 const Rgb t = double(l.formFactor) * l.visibility * nodeRadiosity(st, l.source);
                 hierarchical += t;
-                exact += t;
+                exact += double(l.visibility) * clusterLightAt(st, leaf, leafRadius, l.source);
             };
             for (const Link& l : st.links[li]) {
                 if (isCluster(l.source)) {

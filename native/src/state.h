@@ -49,6 +49,7 @@ struct Cluster {
     double area = 0;               // sum of its patches' (one-sided) areas
     Vec3 areaNormal = Vec3::Zero();                   // sum of A_i n_i
     Eigen::Matrix3d normalSpread = Eigen::Matrix3d::Zero();  // sum of A_i n_i n_i^T
+    double orientationUncertainty = 0;  // see cluster.h
     Rgb reflectance = Rgb::Zero();  // the largest of its patches', per channel
     Rgb radiosity = Rgb::Zero();    // area mean of its patches' radiosity
     Rgb gathered = Rgb::Zero();     // irradiance gathered over its own links
