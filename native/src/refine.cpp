@@ -578,38 +578,61 @@ constexpr int kSourceDepth = 3;
 constexpr double kFarRadiusRatio = 0.15;
 constexpr double kLeafFarRatio = 0.3;
 
+// Nearer clusters are still taken whole when the estimated error of doing so
+// is under this fraction of the leaf's irradiance.
+constexpr double kClusterPartError = 1e-4;
+
 // The light (per unit radiosity times radiosity: irradiance in radiance
 // units) that node `node` sends to the leaf's centroid, facing along the
 // leaf's normal, visibility left out. A cluster far enough away sends from
 // its centroid by its projected area; a nearer one sums its children's; a
 // patch sends by its mean form factor over the leaf.
-Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius, int node) {
+Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius, double budget,
+                   int node) {
     if (!isCluster(node)) {
         const Element& e = st.elements[node];
-        // From afar the kernel hardly varies over the leaf: its centre will do.
-        const double dist = (e.centroid - leaf.centroid).norm();
-        const double f = leafRadius < kLeafFarRatio * dist
-                             ? pointToPolygonFormFactor(leaf.centroid, leaf.normal, e.corners,
-                                                        e.numCorners, e.normal)
-                             : meanFormFactor(leaf, e);
-        return f * e.radiosity;
+        // From afar the kernel hardly varies over the leaf: its centre will
+        // do; farther still, over the patch too: the point kernel.
+        const Vec3 d = e.centroid - leaf.centroid;
+        const double dist = d.norm();
+        if (leafRadius >= kLeafFarRatio * dist) return meanFormFactor(leaf, e) * e.radiosity;
+        if (nodeRadius(st, node) >= kFarRadiusRatio * dist) {
+            return pointToPolygonFormFactor(leaf.centroid, leaf.normal, e.corners, e.numCorners,
+                                            e.normal) *
+                   e.radiosity;
+        }
+        const double cosR = leaf.normal.dot(d), cosS = -e.normal.dot(d);
+        if (cosR <= 0 || cosS <= 0) return Rgb::Zero();
+        const double d2 = dist * dist;
+        return cosR * cosS * e.area / (M_PI * d2 * d2) * e.radiosity;
     }
     const Cluster& c = st.clusters[~node];
     const Vec3 d = c.centroid - leaf.centroid;
     const double dist = d.norm();
+    const double ratio = dist > 0 ? c.radius / dist : std::numeric_limits<double>::infinity();
     // The projected-area model is exact for coplanar patches only: mixed
     // orientations must be further off.
-    const double far = orientationUncertainty(st, node) > 0.01 ? 0.5 * kFarRadiusRatio
-                                                                : kFarRadiusRatio;
-    if (c.radius < far * dist) {
+    const double far = c.orientationUncertainty > 0.01 ? 0.5 * kFarRadiusRatio : kFarRadiusRatio;
+    if (ratio < 1) {
         const Vec3 w = d / dist;
         const double cosR = leaf.normal.dot(w);
-        if (cosR <= 0) return Rgb::Zero();
-        return projectedArea(st, node, -w) * cosR / (M_PI * dist * dist) * c.radiosity;
+        const Rgb model = cosR > 0 ? Rgb(projectedArea(st, node, -w) * cosR /
+                                         (M_PI * dist * dist) * c.radiosity)
+                                   : Rgb(Rgb::Zero());
+        if (ratio < far) return model;
+        // Nearer, the model's error grows as ratio^2 (the kernel's curvature
+        // across the cluster) plus its orientation error: good enough when
+        // that is a small part of what the leaf receives, unless the
+        // cluster reaches across the leaf's horizon.
+        const bool straddles = std::abs(d.dot(leaf.normal)) < c.radius;
+        if (!straddles &&
+            model.maxCoeff() * (ratio * ratio + c.orientationUncertainty) < budget) {
+            return model;
+        }
     }
     Rgb sum = Rgb::Zero();
     for (int k = c.firstChild; k < c.firstChild + c.numChildren; ++k) {
-        sum += clusterLightAt(st, leaf, leafRadius, st.clusterChildren[k]);
+        sum += clusterLightAt(st, leaf, leafRadius, budget, st.clusterChildren[k]);
     }
     return sum;
 }
@@ -661,6 +684,9 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             if (!leaf.leaf()) continue;
             Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
             const double leafRadius = nodeRadius(st, li);
+            // How far off a part of a cluster may be taken, per part: a
+            // small fraction of what the leaf received last.
+            const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
             // A cluster's light at the leaf's own point and normal: a
             // receiving cluster gives all its patches the same irradiance,
             // whichever way they face, and a source cluster's projected-area
@@ -668,7 +694,8 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             auto fromCluster = [&](const Link& l) {
                 const Rgb t = double(l.formFactor) * l.visibility * nodeRadiosity(st, l.source);
                 hierarchical += t;
-                exact += double(l.visibility) * clusterLightAt(st, leaf, leafRadius, l.source);
+                exact += double(l.visibility) *
+                         clusterLightAt(st, leaf, leafRadius, budget, l.source);
             };
             for (const Link& l : st.links[li]) {
                 if (isCluster(l.source)) {

@@ -201,3 +201,51 @@ def atlas_triangles(quads, n, size, cols=5, first_face=0):
         uv.append(np.array([k % cols, k // cols]) * cell + pad + tri_st * (cell - 2 * pad))
         face_id.append(np.full(len(tri_st), first_face + k))
     return np.concatenate(uv), np.concatenate(world), np.concatenate(face_id)
+
+
+def split_obj(src, dst, k):
+    """Writes OBJ `src` to `dst` with every quad face split into k x k bilinear sub-quads
+    (same winding, same material; each face gets its own vertices). Other lines are kept,
+    and the .mtl file it names is looked up beside `src` (copied next to `dst`)."""
+    import os
+    import shutil
+
+    vertices, out, count = [], [], 0
+    with open(src) as f:
+        lines = f.read().splitlines()
+    for line in lines:
+        parts = line.split()
+        if parts and parts[0] == "v":
+            vertices.append(np.array([float(x) for x in parts[1:4]]))
+        elif parts and parts[0] == "mtllib":
+            shutil.copy(os.path.join(os.path.dirname(src), parts[1]),
+                        os.path.join(os.path.dirname(dst), parts[1]))
+    for line in lines:
+        parts = line.split()
+        if parts and parts[0] == "v":
+            continue
+        if not parts or parts[0] != "f" or len(parts) != 5:
+            if parts and parts[0] == "f":  # not a quad: its own vertices, unsplit
+                idx = [int(p.split("/")[0]) - 1 for p in parts[1:]]
+                out += [f"v {x} {y} {z}" for x, y, z in (vertices[i] for i in idx)]
+                out.append("f " + " ".join(str(count + 1 + j) for j in range(len(idx))))
+                count += len(idx)
+            else:
+                out.append(line)
+            continue
+        c = [vertices[int(p.split("/")[0]) - 1] for p in parts[1:]]
+        s = np.linspace(0, 1, k + 1)
+        grid = {}
+        for i in range(k + 1):
+            for j in range(k + 1):
+                p = ((1 - s[i]) * (1 - s[j]) * c[0] + s[i] * (1 - s[j]) * c[1]
+                     + s[i] * s[j] * c[2] + (1 - s[i]) * s[j] * c[3])
+                out.append(f"v {p[0]!r} {p[1]!r} {p[2]!r}")
+                count += 1
+                grid[i, j] = count
+        for i in range(k):
+            for j in range(k):
+                out.append(f"f {grid[i, j]} {grid[i + 1, j]} {grid[i + 1, j + 1]} "
+                           f"{grid[i, j + 1]}")
+    with open(dst, "w") as f:
+        f.write("\n".join(out) + "\n")
