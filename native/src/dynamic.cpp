@@ -83,28 +83,44 @@ Rgb pullRadiosity(std::vector<Element>& elements, int e) {
 
 }  // namespace
 
-void pullFaceRadiosity(SolverState& s, int face) {
-    for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face]; ++r) {
-        pullRadiosity(s.elements, r);
+void pullFacesRadiosity(SolverState& s, const std::vector<int>& faces) {
+    for (int face : faces) {
+        for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face];
+             ++r) {
+            pullRadiosity(s.elements, r);
+        }
     }
     pullClusters(s);
 }
 
-void setFaceEmission(SolverState& s, int face, const std::vector<LightRecord>& lights) {
+void setFacesEmission(SolverState& s, const std::vector<int>& faces,
+                      const std::vector<LightRecord>& lights) {
+    // The lights of each face, found once: a window painted over a finely
+    // split wall is thousands of lights on as many faces.
+    std::vector<int> order(lights.size());
+    for (size_t k = 0; k < lights.size(); ++k) order[k] = static_cast<int>(k);
+    std::sort(order.begin(), order.end(),
+              [&](int a, int b) { return lights[a].face < lights[b].face; });
     std::vector<int> leaves;
-    for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face]; ++r) {
-        collectLeaves(s, r, leaves);
-    }
-    const Rgb base = s.scene.emission(face);
-    for (int li : leaves) {
-        Element& e = s.elements[li];
-        Rgb emission = base;
-        for (const LightRecord& l : lights) {
-            if (l.face != face) continue;
-            const double c = l.region->coverage(e.corners, e.numCorners);
-            if (c > 0) emission += c * l.emission;
+    for (int face : faces) {
+        auto first = std::lower_bound(order.begin(), order.end(), face,
+                                      [&](int k, int f) { return lights[k].face < f; });
+        leaves.clear();
+        for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face];
+             ++r) {
+            collectLeaves(s, r, leaves);
         }
-        e.emission = emission;
+        const Rgb base = s.scene.emission(face);
+        for (int li : leaves) {
+            Element& e = s.elements[li];
+            Rgb emission = base;
+            for (auto it = first; it != order.end() && lights[*it].face == face; ++it) {
+                const LightRecord& l = lights[*it];
+                const double c = l.region->coverage(e.corners, e.numCorners);
+                if (c > 0) emission += c * l.emission;
+            }
+            e.emission = emission;
+        }
     }
     updateEmittedPower(s);
 }
@@ -177,13 +193,11 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         // needs the sources' radiosity only: the face's is refreshed after
         // each pass (new children, new emission) without a full sweep.
         s.receiverSplits = refineReceivers;
-        for (int f : faces) pullFaceRadiosity(s, f);
+        pullFacesRadiosity(s, faces);
         for (int pass = 0; pass < s.settings.maxIterations; ++pass) {
             if (!refinePass(s, arena)) break;
-            for (int f : faces) {
-                setFaceEmission(s, f, lights);  // new source nodes: the invariant
-                pullFaceRadiosity(s, f);
-            }
+            setFacesEmission(s, faces, lights);  // new source nodes: the invariant
+            pullFacesRadiosity(s, faces);
         }
         s.receiverSplits = true;
     }
@@ -237,7 +251,7 @@ void foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& l
     s.links.resize(before);
     std::sort(faces.begin(), faces.end());
     faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
-    for (int f : faces) setFaceEmission(s, f, lights);
+    setFacesEmission(s, faces, lights);
 }
 
 bool naiveFacePatches(const Scene& scene, int f, const std::vector<LightRecord>& lights,

@@ -12,16 +12,19 @@
 
 namespace hirad {
 
-// Sets the emission of every leaf of face `face` to the face's own emission
-// plus, for each light on the face, coverage(leaf) x its emission. This is
-// the invariant every update restores, so removing or changing a light is
-// the same computation. Updates s.emittedPower.
-void setFaceEmission(SolverState& s, int face, const std::vector<LightRecord>& lights);
+// Sets the emission of every leaf of the given faces to the face's own
+// emission plus, for each light on the face, coverage(leaf) x its emission.
+// This is the invariant every update restores, so removing or changing a
+// light is the same computation. Updates s.emittedPower (once, whatever the
+// number of faces).
+void setFacesEmission(SolverState& s, const std::vector<int>& faces,
+                      const std::vector<LightRecord>& lights);
 
-// Refreshes the radiosity of face `face`'s elements from their emission and
-// last gathered irradiance (B = E + rho * H at leaves, area-weighted above),
-// without a gather: what the oracle needs after the emission changed.
-void pullFaceRadiosity(SolverState& s, int face);
+// Refreshes the radiosity of the given faces' elements from their emission
+// and last gathered irradiance (B = E + rho * H at leaves, area-weighted
+// above), and the clusters', without a gather: what the oracle needs after
+// the emission changed.
+void pullFacesRadiosity(SolverState& s, const std::vector<int>& faces);
 
 // Recomputes s.emittedPower from the leaves.
 void updateEmittedPower(SolverState& s);

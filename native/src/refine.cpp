@@ -272,13 +272,18 @@ LinkError linkError(const SolverState& st, const Element& r, const Link& l) {
     return e;
 }
 
+// The largest orientationUncertainty of a cluster that may receive light
+// as a whole (see clusterLinkError).
+constexpr double kFlatReceiver = 0.05;
+
 // The oracle for a link with a cluster at either end. Its transfer is
 // bounded by rho_r * B_s * A_r * min(1, A_s / (pi g^2)), g the gap between
 // the two bounding spheres (every cosine taken as 1), and its uncertainty is
 // the link's variation (the kernel's spread over the spheres plus the
 // clusters' orientation models), or 1 where the shadow rays disagree or no
 // sampled pair faced: the error is their product, capped at the bound.
-// Spheres that meet cannot be linked. The larger node splits (a cluster into
+// Spheres that meet cannot be linked, nor can a receiving cluster whose
+// patches face different ways. The larger node splits (a cluster into
 // its children), or the other where the larger is a patch at the area limit.
 LinkError clusterLinkError(const SolverState& st, int r, const Link& l) {
     const int s = l.source;
@@ -292,6 +297,13 @@ LinkError clusterLinkError(const SolverState& st, int r, const Link& l) {
     }
     const double bound = (nodeReflectance(st, r) * nodeRadiosity(st, s)).maxCoeff() *
                          nodeArea(st, r) * std::min(1.0, nodeArea(st, s) / (M_PI * gap * gap));
+    if (isCluster(r) && orientationUncertainty(st, r) > kFlatReceiver) {
+        // A receiving cluster hands the same irradiance to all its patches:
+        // only right when they face the same way. Mixed ones split however
+        // little they get (with them, the leaf correction made for the base
+        // lighting put a side-wall light 7% off naive in FE, 2.3% without).
+        return {std::numeric_limits<double>::infinity(), kSplitReceiver, 0.0};
+    }
     const bool shadow = (l.visibility > 0 && l.visibility < 1) || l.horizon;
     const double u = shadow ? 1.0
                             : std::min(1.0, double(std::max(l.receiverVariation,

@@ -142,8 +142,7 @@ std::unique_ptr<SolverState> buildState(const Scene& scene, const SolverSettings
     for (const LightRecord& l : lights) litFaces.push_back(l.face);
     std::sort(litFaces.begin(), litFaces.end());
     litFaces.erase(std::unique(litFaces.begin(), litFaces.end()), litFaces.end());
-    for (int f : litFaces) setFaceEmission(*st, f, lights);
-    updateEmittedPower(*st);
+    setFacesEmission(*st, litFaces, lights);
     for (Element& e : st->elements) e.radiosity = e.emission;
     pullClusters(*st);
     return st;
@@ -398,7 +397,7 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
             st.journal = &journal;
             for (const LightRecord* l : refined) refineForLight(st, *l);
         }
-        for (int f : faces) setFaceEmission(st, f, impl_->lights);
+        setFacesEmission(st, faces, impl_->lights);
         incrementalSolve(st, arena, faces, ar, impl_->refineReceivers, impl_->lights);
         st.journal = nullptr;
         if (ar && (st.elements.size() > elementsAtStart || journal.changed())) {
