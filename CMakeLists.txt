@@ -86,4 +86,8 @@ if(HIRAD_BENCH)
   target_link_libraries(bench_dynamic PRIVATE hirad_core)
   target_compile_definitions(bench_dynamic PRIVATE
     HIRAD_SCENES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenes")
+  add_executable(bench_scale bench/bench_scale.cpp)
+  target_link_libraries(bench_scale PRIVATE hirad_core)
+  target_compile_definitions(bench_scale PRIVATE
+    HIRAD_SCENES_DIR="${CMAKE_CURRENT_SOURCE_DIR}/scenes")
 endif()
