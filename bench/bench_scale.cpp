@@ -909,7 +909,7 @@ void printHeader(int argc, char** argv, const SolverSettings& settings) {
         "machine: %u hardware threads (std::thread::hardware_concurrency), %ld online cores "
         "(sysconf); solver threads %d (0 = all)\n",
         std::thread::hardware_concurrency(), sysconf(_SC_NPROCESSORS_ONLN), settings.threads);
-    std::printf("settings (clustering per row): %s\n", settings.ToString().c_str());
+    std::printf("settings (but clustering, per row): %s\n", settings.ToString().c_str());
     std::printf(
         "targets (issue 6, this 2-core machine): 100k faces solved in <= 60 s within 4 GB; an "
         "AR update\non it in <= 1 s; growth near n log n, not n^2\n");
@@ -918,8 +918,8 @@ void printHeader(int argc, char** argv, const SolverSettings& settings) {
         "cluster nodes;\nsolve s = stats().seconds, of which link s (form factors + "
         "visibility) and gather s; peak MB = the\ncase's peak resident set after the solve "
         "(the child's ru_maxrss: scene generation included);\nB/elem = elementBytes / "
-        "elements, B/link = linkBytes / links; case s = the case's wall time (its child: "
-        "generation,\nsolve, updates, naive)\n");
+        "elements, B/link = linkBytes / links; case s = the case's wall time\n(its child: "
+        "generation, solve, updates, naive)\n");
 }
 
 int run(int argc, char** argv, const Options& opt) {
