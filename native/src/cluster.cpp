@@ -59,6 +59,7 @@ void buildClusters(SolverState& s) {
     s.clusterChildren.clear();
     s.clusterRoots.clear();
     s.clusterRootArea.clear();
+    s.clusterRootShapes.clear();
     s.rootCluster.assign(s.numRoots, -1);
     s.clusterLinks.clear();
     if (s.numRoots < 2) return;
@@ -94,8 +95,17 @@ void buildClusters(SolverState& s) {
     }
     collectRoots(s, 0);
     s.clusterRootArea.assign(s.clusterRoots.size() + 1, 0.0);
+    s.clusterRootShapes.resize(s.clusterRoots.size());
     for (size_t k = 0; k < s.clusterRoots.size(); ++k) {
-        s.clusterRootArea[k + 1] = s.clusterRootArea[k] + s.elements[s.clusterRoots[k]].area;
+        const Element& e = s.elements[s.clusterRoots[k]];
+        s.clusterRootArea[k + 1] = s.clusterRootArea[k] + e.area;
+        SolverState::RootShape& shape = s.clusterRootShapes[k];
+        shape.numCorners = e.numCorners;
+        for (int c = 0; c < 4; ++c) {
+            const Vec3& p = e.corners[std::min(c, e.numCorners - 1)];
+            for (int a = 0; a < 3; ++a) shape.corners[c][a] = float(p[a]);
+        }
+        for (int a = 0; a < 3; ++a) shape.normal[a] = float(e.normal[a]);
     }
 
     // Geometry, children first (a cluster comes after its parent).
@@ -206,17 +216,29 @@ namespace {
 // point (a, b) on it; on an element, point (a, b).
 void samplePoint(const SolverState& s, int node, double u, double a, double b, Vec3& x,
                  Vec3& n) {
-    int e = node;
-    if (isCluster(node)) {
-        const Cluster& c = s.clusters[~node];
-        const double* first = s.clusterRootArea.data() + c.firstRoot;
-        const double target = first[0] + u * (first[c.numRoots] - first[0]);
-        const double* it = std::upper_bound(first + 1, first + c.numRoots, target);
-        e = s.clusterRoots[c.firstRoot + static_cast<int>(it - (first + 1))];
+    if (!isCluster(node)) {
+        const Element& el = s.elements[node];
+        x = elementPoint(el, a, b);
+        n = el.normal;
+        return;
     }
-    const Element& el = s.elements[e];
-    x = elementPoint(el, a, b);
-    n = el.normal;
+    const Cluster& c = s.clusters[~node];
+    const double* first = s.clusterRootArea.data() + c.firstRoot;
+    const double target = first[0] + u * (first[c.numRoots] - first[0]);
+    const double* it = std::upper_bound(first + 1, first + c.numRoots, target);
+    const SolverState::RootShape& r = s.clusterRootShapes[c.firstRoot + (it - (first + 1))];
+    auto corner = [&](int k) {
+        return Vec3(r.corners[k][0], r.corners[k][1], r.corners[k][2]);
+    };
+    // As elementPoint: bilinear on quads, the area-preserving warp on triangles.
+    if (r.numCorners == 4) {
+        x = (1 - a) * (1 - b) * corner(0) + a * (1 - b) * corner(1) + a * b * corner(2) +
+            (1 - a) * b * corner(3);
+    } else {
+        const double q = std::sqrt(a);
+        x = (1 - q) * corner(0) + q * (1 - b) * corner(1) + q * b * corner(2);
+    }
+    n = Vec3(r.normal[0], r.normal[1], r.normal[2]);
 }
 
 // False when sphere (c, r) lies wholly behind the plane of element e.

@@ -57,7 +57,8 @@ void countStats(const SolverState& st, SolverStats& s) {
         st.clusterLinks.capacity() * sizeof(std::vector<Link>) +
         (st.clusterChildren.capacity() + st.clusterRoots.capacity() + st.rootCluster.capacity()) *
             sizeof(int) +
-        st.clusterRootArea.capacity() * sizeof(double));
+        st.clusterRootArea.capacity() * sizeof(double) +
+        st.clusterRootShapes.capacity() * sizeof(SolverState::RootShape));
     s.linkBytes = linkCapacity * static_cast<std::int64_t>(sizeof(Link));
     s.peakMemoryBytes = peakResidentBytes();
 }
@@ -231,6 +232,10 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
     double change = 1;
     bool refining = true;
     int normalizations = 0;
+    // A clustered solve corrects once: a second correction with the
+    // converged radiosities moved the closed box of 1,536 faces by 0.15% and
+    // the split Cornell box by 0.01%, for about 15% of the solve's time.
+    const bool clustered = !st->clusters.empty();
     while (true) {
         auto t = Clock::now();
         change = gatherSweep(*st, arena);
@@ -252,7 +257,7 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
             linkSeconds += secondsSince(t);
             continue;
         }
-        if (!refining && !refined && change < set.tolerance && normalizations < 2) {
+        if (!refining && !refined && change < set.tolerance && normalizations < 2 && !clustered) {
             // Converged with the correction of the previous radiosities:
             // correct once more with the converged ones.
             ++normalizations;

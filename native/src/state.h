@@ -101,6 +101,14 @@ struct SolverState {
     std::vector<int> clusterChildren;  // node ids (root patches and clusters)
     std::vector<int> clusterRoots;     // root ids, each cluster's a contiguous range
     std::vector<double> clusterRootArea;  // prefix sums of root area over clusterRoots
+    // The roots' corners and normals in clusterRoots order, in float: shadow
+    // rays of cluster links sample them (side by side, unlike the elements).
+    struct RootShape {
+        float corners[4][3];
+        float normal[3];
+        int numCorners;
+    };
+    std::vector<RootShape> clusterRootShapes;
     std::vector<int> rootCluster;         // per root patch: the cluster holding it
     std::vector<std::vector<Link>> clusterLinks;  // the links along which cluster c gathers
     std::vector<std::uint8_t> clusterRefineSource;  // as refineSource, per cluster
