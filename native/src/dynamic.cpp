@@ -233,6 +233,7 @@ ArJournal beginJournal(const SolverState& s, const std::vector<int>& lights) {
 
 void foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& lights) {
     const int before = j.elementsBefore;
+    s.gatherStale = true;
     for (int r = 0; r < before; ++r) {
         if (j.saved[r]) s.links[r] = std::move(j.oldLinks[r]);
     }

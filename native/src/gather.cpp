@@ -44,7 +44,40 @@ Rgb pushPull(std::vector<Element>& elements, int e, const Rgb& above, double& ma
 
 }  // namespace
 
+namespace {
+
+// Fills st.gatherLinks and gatherStart from the link lists.
+void buildGatherLinks(SolverState& st, tbb::task_arena& arena) {
+    const int n = static_cast<int>(st.elements.size());
+    const int nc = static_cast<int>(st.clusters.size());
+    auto listOf = [&](int i) -> const std::vector<Link>& {
+        return i < n ? st.links[i] : st.clusterLinks[i - n];
+    };
+    st.gatherStart.assign(n + nc + 1, 0);
+    for (int i = 0; i < n + nc; ++i) {
+        st.gatherStart[i + 1] = st.gatherStart[i] + static_cast<std::int64_t>(listOf(i).size());
+    }
+    st.gatherLinks.resize(st.gatherStart[n + nc]);
+    st.gatherLinks.shrink_to_fit();
+    arena.execute([&] {
+        tbb::parallel_for(tbb::blocked_range<int>(0, n + nc, 256),
+                          [&](const tbb::blocked_range<int>& range) {
+                              for (int i = range.begin(); i < range.end(); ++i) {
+                                  SolverState::GatherLink* out =
+                                      st.gatherLinks.data() + st.gatherStart[i];
+                                  for (const Link& l : listOf(i)) {
+                                      *out++ = {l.source, l.formFactor * l.visibility};
+                                  }
+                              }
+                          });
+    });
+    st.gatherStale = false;
+}
+
+}  // namespace
+
 double gatherSweep(SolverState& st, tbb::task_arena& arena) {
+    if (st.gatherStale) buildGatherLinks(st, arena);
     const int n = static_cast<int>(st.elements.size());
     const int nc = static_cast<int>(st.clusters.size());
     std::vector<double> change(st.numRoots, 0.0);
@@ -56,9 +89,11 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
     Rgb* b = radiosity.data() + nc;
     for (int e = 0; e < n; ++e) b[e] = st.elements[e].radiosity;
     for (int c = 0; c < nc; ++c) b[~c] = st.clusters[c].radiosity;
-    auto gather = [b](const std::vector<Link>& links) {
+    auto gather = [&st, b](int i) {
         Rgb g = Rgb::Zero();
-        for (const Link& l : links) g += (double(l.formFactor) * double(l.visibility)) * b[l.source];
+        const SolverState::GatherLink* l = st.gatherLinks.data() + st.gatherStart[i];
+        const SolverState::GatherLink* end = st.gatherLinks.data() + st.gatherStart[i + 1];
+        for (; l != end; ++l) g += double(l->weight) * b[l->source];
         return g;
     };
     // What each cluster pushes down to the patches under it: its own and its
@@ -69,9 +104,9 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
                           [&](const tbb::blocked_range<int>& range) {
                               for (int i = range.begin(); i < range.end(); ++i) {
                                   if (i < n) {
-                                      st.elements[i].gathered = gather(st.links[i]);
+                                      st.elements[i].gathered = gather(i);
                                   } else {
-                                      st.clusters[i - n].gathered = gather(st.clusterLinks[i - n]);
+                                      st.clusters[i - n].gathered = gather(i);
                                   }
                               }
                           });

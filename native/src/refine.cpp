@@ -406,6 +406,7 @@ void markContacts(SolverState& st, int first, int last) {
 
 void linkRoots(SolverState& st, tbb::task_arena& arena) {
     const int n = st.numRoots;
+    st.gatherStale = true;
     st.links.assign(st.elements.size(), {});
     if (!st.clusters.empty()) {
         // Clustered: everything starts as the top cluster's light onto itself.
@@ -483,6 +484,7 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
             });
     });
     if (!any.load()) return false;
+    st.gatherStale = true;
 
     // 2. Create children serially, in element order.
     for (int e = 0; e < n; ++e) {

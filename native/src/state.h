@@ -113,6 +113,18 @@ struct SolverState {
     std::vector<std::vector<Link>> clusterLinks;  // the links along which cluster c gathers
     std::vector<std::uint8_t> clusterRefineSource;  // as refineSource, per cluster
 
+    // The links as the gather reads them: per receiver (elements, then
+    // clusters) the sources and F * V, side by side (8 bytes a link instead
+    // of a Link's 24: a sweep streams a third of the memory). Rebuilt by the
+    // next sweep whenever links change (gatherStale).
+    struct GatherLink {
+        int source;
+        float weight;
+    };
+    std::vector<GatherLink> gatherLinks;
+    std::vector<std::int64_t> gatherStart;
+    bool gatherStale = true;
+
     std::unique_ptr<Visibility> visibility;
     double minArea = 0;       // element area limit in force, scene units^2
     double rayOffset = 0;     // shadow-ray end offset along normals, scene units
