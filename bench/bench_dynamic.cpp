@@ -76,22 +76,6 @@ double secondsSince(Clock::time_point t) {
     return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-// Faces to pre-split for the large scene: non-emitting quads that are planar (the fourth
-// corner on the plane of the first three). In the Cornell box: the room shell and the
-// blocks' faces; the left wall (not planar) and the ceiling light stay whole.
-std::vector<bool> planarQuads(const Scene& scene) {
-    const double tol = 1e-9 * std::max(1.0, (scene.boundsMax() - scene.boundsMin()).norm());
-    std::vector<bool> split(scene.numFaces(), false);
-    for (int f = 0; f < scene.numFaces(); ++f) {
-        if (scene.faceSize(f) != 4 || (scene.emission(f) > 0).any()) continue;
-        const Vec3 c0 = corner(scene, f, 0), c1 = corner(scene, f, 1), c2 = corner(scene, f, 2);
-        const Vec3 n = (c1 - c0).cross(c2 - c0);
-        if (n.norm() == 0) continue;
-        split[f] = std::abs((corner(scene, f, 3) - c0).dot(n.normalized())) <= tol;
-    }
-    return split;
-}
-
 Vec3 unitNormal(const std::vector<Vec3>& poly) { return vectorArea(poly).normalized(); }
 
 // Area centroid of a planar simple polygon (fan triangles with signed areas).
@@ -819,7 +803,7 @@ int run(const Options& opt) {
 
     // Step 1 on the pre-split box.
     if (!opt.quick) {
-        const std::vector<bool> select = planarQuads(base);
+        const std::vector<bool> select = planarQuadFaces(base);
         const int nSelect = static_cast<int>(std::count(select.begin(), select.end(), true));
         if (nSelect == 0 || !select[back]) {
             throw std::runtime_error("pre-split: the back wall is not a planar quad");

@@ -205,4 +205,20 @@ inline int faceOfSample(const Variant& variant, const Sample& s) {
     return variant.firstFace[s.baseFace] + j * k + i;
 }
 
+// Non-emitting quads whose fourth corner lies on the plane of the first three: in the
+// Cornell box, the room shell but the non-planar left wall, and the blocks (what
+// bench_dynamic and bench_scale split).
+inline std::vector<bool> planarQuadFaces(const Scene& scene) {
+    const double tol = 1e-9 * std::max(1.0, (scene.boundsMax() - scene.boundsMin()).norm());
+    std::vector<bool> split(scene.numFaces(), false);
+    for (int f = 0; f < scene.numFaces(); ++f) {
+        if (scene.faceSize(f) != 4 || (scene.emission(f) > 0).any()) continue;
+        const Vec3 c0 = corner(scene, f, 0), c1 = corner(scene, f, 1), c2 = corner(scene, f, 2);
+        const Vec3 n = (c1 - c0).cross(c2 - c0);
+        if (n.norm() == 0) continue;
+        split[f] = std::abs((corner(scene, f, 3) - c0).dot(n.normalized())) <= tol;
+    }
+    return split;
+}
+
 }  // namespace hirad::bench

@@ -423,20 +423,6 @@ inline ScaleScene furnishedRoom(int targetFaces) {
 
 // --- the subdivided Cornell box -------------------------------------------------------
 
-// Non-emitting quads whose fourth corner lies on the plane of the first three (as
-// bench_dynamic splits): the room shell but the non-planar left wall, and the blocks.
-inline std::vector<bool> planarQuadFaces(const Scene& scene) {
-    const double tol = 1e-9 * std::max(1.0, (scene.boundsMax() - scene.boundsMin()).norm());
-    std::vector<bool> split(scene.numFaces(), false);
-    for (int f = 0; f < scene.numFaces(); ++f) {
-        if (scene.faceSize(f) != 4 || (scene.emission(f) > 0).any()) continue;
-        const Vec3 c0 = corner(scene, f, 0), c1 = corner(scene, f, 1), c2 = corner(scene, f, 2);
-        const Vec3 n = (c1 - c0).cross(c2 - c0);
-        if (n.norm() == 0) continue;
-        split[f] = std::abs((corner(scene, f, 3) - c0).dot(n.normalized())) <= tol;
-    }
-    return split;
-}
 
 // The Cornell box of `objPath` (scenes/cornell_box.obj: millimetres, y up, 19 faces) with
 // its 17 planar quads split k x k, k the closest to `targetFaces` faces in all (8 for
