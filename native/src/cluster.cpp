@@ -61,6 +61,7 @@ void buildClusters(SolverState& s) {
     s.clusterRootArea.clear();
     s.clusterRootShapes.clear();
     s.rootCluster.assign(s.numRoots, -1);
+    s.rootPosition.clear();
     s.clusterLinks.clear();
     if (s.numRoots < 2) return;
 
@@ -96,7 +97,9 @@ void buildClusters(SolverState& s) {
     collectRoots(s, 0);
     s.clusterRootArea.assign(s.clusterRoots.size() + 1, 0.0);
     s.clusterRootShapes.resize(s.clusterRoots.size());
+    s.rootPosition.assign(s.numRoots, -1);
     for (size_t k = 0; k < s.clusterRoots.size(); ++k) {
+        s.rootPosition[s.clusterRoots[k]] = static_cast<int>(k);
         const Element& e = s.elements[s.clusterRoots[k]];
         s.clusterRootArea[k + 1] = s.clusterRootArea[k] + e.area;
         SolverState::RootShape& shape = s.clusterRootShapes[k];

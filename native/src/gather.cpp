@@ -16,22 +16,29 @@ namespace hirad {
 
 namespace {
 
-// Returns the element's new radiosity; records the largest change of any
-// leaf below it in maxChange.
-Rgb pushPull(std::vector<Element>& elements, int e, const Rgb& above, double& maxChange) {
+// The largest radiosity change of a sweep and the largest radiosity, over
+// the leaves below a root.
+struct SweepChange {
+    double change = 0;
+    double radiosity = 0;
+};
+
+// Returns the element's new radiosity; records in `seen` the leaves below it.
+Rgb pushPull(std::vector<Element>& elements, int e, const Rgb& above, SweepChange& seen) {
     Element& el = elements[e];
     const Rgb h = above + el.gathered;
     Rgb b;
     if (el.leaf()) {
         el.irradiance = el.transportScale * h;
         b = el.emission + el.reflectance * el.irradiance;
-        maxChange = std::max(maxChange, (b - el.radiosity).abs().maxCoeff());
+        seen.change = std::max(seen.change, (b - el.radiosity).abs().maxCoeff());
+        seen.radiosity = std::max(seen.radiosity, b.maxCoeff());
     } else {
         b = Rgb::Zero();
         Rgb emission = Rgb::Zero();
         const int first = el.firstChild;
         for (int c = first; c < first + 4; ++c) {
-            const Rgb bc = pushPull(elements, c, h, maxChange);
+            const Rgb bc = pushPull(elements, c, h, seen);
             const double w = elements[c].area / el.area;
             b += w * bc;
             emission += w * elements[c].emission;
@@ -80,15 +87,13 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
     if (st.gatherStale) buildGatherLinks(st, arena);
     const int n = static_cast<int>(st.elements.size());
     const int nc = static_cast<int>(st.clusters.size());
-    std::vector<double> change(st.numRoots, 0.0);
+    std::vector<SweepChange> change(st.numRoots);
     // The sources' radiosities side by side: the links read them in no
     // particular order, and whole elements would crowd them out of cache.
     // b[e] is element e's, b[~c] = b[-1 - c] cluster c's.
     thread_local std::vector<Rgb> radiosity;
     radiosity.resize(nc + n);
     Rgb* b = radiosity.data() + nc;
-    for (int e = 0; e < n; ++e) b[e] = st.elements[e].radiosity;
-    for (int c = 0; c < nc; ++c) b[~c] = st.clusters[c].radiosity;
     auto gather = [&st, b](int i) {
         Rgb g = Rgb::Zero();
         const SolverState::GatherLink* l = st.gatherLinks.data() + st.gatherStart[i];
@@ -99,7 +104,24 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
     // What each cluster pushes down to the patches under it: its own and its
     // ancestors' gathered irradiance.
     std::vector<Rgb> above(nc);
+    // Per position of clusterRoots: the root's power A * B after the push,
+    // then its prefix sums (a cluster's roots are one range of them).
+    // (A thread_local is each thread's own: the workers below must reach the
+    // caller's through a reference.)
+    thread_local std::vector<Rgb> rootPowerStore;
+    std::vector<Rgb>& rootPower = rootPowerStore;
+    rootPower.assign(nc > 0 ? st.clusterRoots.size() + 1 : 0, Rgb::Zero());
     arena.execute([&] {
+        tbb::parallel_for(tbb::blocked_range<int>(0, n + nc, 1024),
+                          [&](const tbb::blocked_range<int>& range) {
+                              for (int i = range.begin(); i < range.end(); ++i) {
+                                  if (i < n) {
+                                      b[i] = st.elements[i].radiosity;
+                                  } else {
+                                      b[~(i - n)] = st.clusters[i - n].radiosity;
+                                  }
+                              }
+                          });
         tbb::parallel_for(tbb::blocked_range<int>(0, n + nc, 256),
                           [&](const tbb::blocked_range<int>& range) {
                               for (int i = range.begin(); i < range.end(); ++i) {
@@ -114,23 +136,35 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
             const int p = st.clusters[c].parent;
             above[c] = (p >= 0 ? above[p] : Rgb::Zero()) + st.clusters[c].gathered;
         }
-        tbb::parallel_for(tbb::blocked_range<int>(0, st.numRoots, 1),
+        tbb::parallel_for(tbb::blocked_range<int>(0, st.numRoots, 16),
                           [&](const tbb::blocked_range<int>& range) {
                               for (int root = range.begin(); root < range.end(); ++root) {
-                                  const Rgb h = st.rootCluster.empty()
-                                                    ? Rgb::Zero()
-                                                    : above[st.rootCluster[root]];
-                                  double c = 0;
-                                  pushPull(st.elements, root, h, c);
-                                  change[root] = c;
+                                  const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
+                                  const Rgb br = pushPull(st.elements, root, h, change[root]);
+                                  if (nc > 0) {
+                                      rootPower[st.rootPosition[root] + 1] =
+                                          st.elements[root].area * br;
+                                  }
                               }
                           });
+        if (nc > 0) {
+            // Cluster radiosity: the area mean of its roots'.
+            for (size_t k = 1; k < rootPower.size(); ++k) rootPower[k] += rootPower[k - 1];
+            tbb::parallel_for(tbb::blocked_range<int>(0, nc, 1024),
+                              [&](const tbb::blocked_range<int>& range) {
+                                  for (int c = range.begin(); c < range.end(); ++c) {
+                                      Cluster& cl = st.clusters[c];
+                                      const Rgb p = rootPower[cl.firstRoot + cl.numRoots] -
+                                                    rootPower[cl.firstRoot];
+                                      cl.radiosity = cl.area > 0 ? Rgb(p / cl.area) : Rgb::Zero();
+                                  }
+                              });
+        }
     });
-    pullClusters(st);
     double maxChange = 0, maxB = 0;
-    for (int root = 0; root < st.numRoots; ++root) maxChange = std::max(maxChange, change[root]);
-    for (const Element& e : st.elements) {
-        if (e.leaf()) maxB = std::max(maxB, e.radiosity.maxCoeff());
+    for (const SweepChange& c : change) {
+        maxChange = std::max(maxChange, c.change);
+        maxB = std::max(maxB, c.radiosity);
     }
     return maxB > 0 ? maxChange / maxB : 0.0;
 }

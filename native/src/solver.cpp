@@ -55,7 +55,8 @@ void countStats(const SolverState& st, SolverStats& s) {
         st.elements.capacity() * sizeof(Element) + st.links.capacity() * sizeof(std::vector<Link>) +
         st.clusters.capacity() * sizeof(Cluster) +
         st.clusterLinks.capacity() * sizeof(std::vector<Link>) +
-        (st.clusterChildren.capacity() + st.clusterRoots.capacity() + st.rootCluster.capacity()) *
+        (st.clusterChildren.capacity() + st.clusterRoots.capacity() + st.rootCluster.capacity() +
+         st.rootPosition.capacity()) *
             sizeof(int) +
         st.clusterRootArea.capacity() * sizeof(double) +
         st.clusterRootShapes.capacity() * sizeof(SolverState::RootShape) +

@@ -110,6 +110,7 @@ struct SolverState {
     };
     std::vector<RootShape> clusterRootShapes;
     std::vector<int> rootCluster;         // per root patch: the cluster holding it
+    std::vector<int> rootPosition;        // per root patch: its index in clusterRoots
     std::vector<std::vector<Link>> clusterLinks;  // the links along which cluster c gathers
     std::vector<std::uint8_t> clusterRefineSource;  // as refineSource, per cluster
 
