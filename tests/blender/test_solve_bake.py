@@ -184,12 +184,19 @@ def test_threaded_job_equals_synchronous_solve():
 
 def test_solve_stats_and_settings_reach_the_solver():
     scenes.furnace_room()
-    set_settings(quality="CUSTOM", bf_epsilon=2e-2, visibility_rays=3, threads=1, seed=7)
+    set_settings(quality="CUSTOM", bf_epsilon=2e-2, visibility_rays=3, threads=1, seed=7,
+                 clustering="ON")
     assert bpy.ops.hirad.solve() == {"FINISHED"}
     settings = SESSION.result.solver.settings()
     assert settings["bf_epsilon"] == pytest.approx(2e-2, rel=1e-6)  # a float32 property
     assert (settings["visibility_rays"], settings["threads"], settings["seed"]) == (3, 1, 7)
+    assert settings["clustering"] is True
     assert SESSION.result.stats["input_faces"] == 6
+    assert SESSION.result.stats["clusters"] > 0  # six faces, clustered on request
+    set_settings(clustering="AUTO")
+    assert bpy.ops.hirad.solve() == {"FINISHED"}
+    assert SESSION.result.solver.settings()["clustering"] == "auto"
+    assert SESSION.result.stats["clusters"] == 0  # auto: only above 1,000 patches
     set_settings(quality="DRAFT")  # the preset's values win over the fields
     assert bpy.ops.hirad.solve() == {"FINISHED"}
     settings = SESSION.result.solver.settings()
