@@ -194,11 +194,13 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         // each pass (new children, new emission) without a full sweep.
         s.receiverSplits = refineReceivers;
         pullFacesRadiosity(s, faces);
+        beginLimitedRefinement(s, arena);
         for (int pass = 0; pass < s.settings.maxIterations; ++pass) {
             if (!refinePass(s, arena)) break;
             setFacesEmission(s, faces, lights);  // new source nodes: the invariant
             pullFacesRadiosity(s, faces);
         }
+        endLimitedRefinement(s);
         s.receiverSplits = true;
     }
     s.refineSource.clear();

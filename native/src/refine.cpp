@@ -464,11 +464,18 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
     for (auto& a : split) a.store(0, std::memory_order_relaxed);
     std::atomic<bool> any{false};
 
-    // 1. Decide, per receiver.
+    // 1. Decide, per receiver (or per candidate).
+    const int count = st.refineLimited ? static_cast<int>(st.refineCandidates.size()) : n + nc;
+    auto indexOf = [&](int j) {
+        if (!st.refineLimited) return j;
+        const int node = st.refineCandidates[j];
+        return isCluster(node) ? n + ~node : node;
+    };
     arena.execute([&] {
         tbb::parallel_for(
-            tbb::blocked_range<int>(0, n + nc, 64), [&](const tbb::blocked_range<int>& range) {
-                for (int i = range.begin(); i < range.end(); ++i) {
+            tbb::blocked_range<int>(0, count, 64), [&](const tbb::blocked_range<int>& range) {
+                for (int j = range.begin(); j < range.end(); ++j) {
+                    const int i = indexOf(j);
                     const int ri = nodeOf(i);
                     decideReceiver(st, ri, actions[i]);
                     if (actions[i].empty()) continue;
@@ -559,10 +566,18 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
         st.rays += rays.count;
         st.rayNanoseconds += rays.nanoseconds;
     });
+    if (st.refineLimited) st.candidateElement.resize(st.elements.size(), 0);
+    auto addCandidate = [&](int node) {
+        if (!st.refineLimited) return;
+        std::uint8_t& flag = isCluster(node) ? st.candidateCluster[~node] : st.candidateElement[node];
+        if (!flag) st.refineCandidates.push_back(node);
+        flag = 1;
+    };
     for (size_t c = 0; c < pushed.size(); ++c) {
         if (!pushed[c].empty()) {
             saveLinks(st, static_cast<int>(c));
             st.links[c].insert(st.links[c].end(), pushed[c].begin(), pushed[c].end());
+            addCandidate(static_cast<int>(c));
         }
     }
     for (int c = 0; c < nc; ++c) {
@@ -570,9 +585,50 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
             saveLinks(st, ~c);
             st.clusterLinks[c].insert(st.clusterLinks[c].end(), pushedToClusters[c].begin(),
                                       pushedToClusters[c].end());
+            addCandidate(~c);
         }
     }
     return true;
+}
+
+void beginLimitedRefinement(SolverState& st, tbb::task_arena& arena) {
+    const int n = static_cast<int>(st.elements.size());
+    const int nc = static_cast<int>(st.clusters.size());
+    st.candidateElement.assign(n, 0);
+    st.candidateCluster.assign(nc, 0);
+    arena.execute([&] {
+        tbb::parallel_for(tbb::blocked_range<int>(0, n + nc, 1024),
+                          [&](const tbb::blocked_range<int>& range) {
+                              for (int i = range.begin(); i < range.end(); ++i) {
+                                  const int node = i < n ? i : ~(i - n);
+                                  bool any = false;
+                                  for (const Link& l : nodeLinks(st, node)) {
+                                      if (sourceFlag(st, l.source) != kRefineNone) {
+                                          any = true;
+                                          break;
+                                      }
+                                  }
+                                  (i < n ? st.candidateElement[i] : st.candidateCluster[i - n]) =
+                                      any ? 1 : 0;
+                              }
+                          });
+    });
+    st.refineCandidates.clear();
+    for (int i = 0; i < n; ++i) {
+        if (st.candidateElement[i]) st.refineCandidates.push_back(i);
+    }
+    for (int c = 0; c < nc; ++c) {
+        if (st.candidateCluster[c]) st.refineCandidates.push_back(~c);
+    }
+    st.refineLimited = true;
+}
+
+void endLimitedRefinement(SolverState& st) {
+    st.refineLimited = false;
+    st.refineCandidates.clear();
+    st.refineCandidates.shrink_to_fit();
+    st.candidateElement = {};
+    st.candidateCluster = {};
 }
 
 // Below this relative variation across a receiver, a link's mean form factor

@@ -136,6 +136,13 @@ struct SolverState {
     // flagged when it splits); receivers split only if allowed.
     std::vector<std::uint8_t> refineSource;  // kRefineNone, kRefineReceiverOnly, kRefineBoth
     bool receiverSplits = true;
+    // When refineLimited (incremental updates), refinement passes visit only
+    // these receivers (node ids): the ones with links from flagged sources,
+    // and those that received links from them since. The flags say which
+    // nodes are in the list.
+    bool refineLimited = false;
+    std::vector<int> refineCandidates;
+    std::vector<std::uint8_t> candidateElement, candidateCluster;
     // When set, refinement records the old link lists it replaces here.
     ArJournal* journal = nullptr;
     // When set, long parallel loops call it on the calling thread between
@@ -168,8 +175,15 @@ void markContacts(SolverState& s, int first, int last);
 void linkRoots(SolverState& s, tbb::task_arena& arena);
 
 // refine.cpp: one pass of BF refinement over every link (Hanrahan et al.
-// 1991, §4 "BF refinement"). Returns true when anything was refined.
+// 1991, §4 "BF refinement"), or the links of s.refineCandidates when
+// s.refineLimited. Returns true when anything was refined.
 bool refinePass(SolverState& s, tbb::task_arena& arena);
+
+// refine.cpp: starts a limited refinement (see SolverState::refineLimited):
+// the candidates are the receivers with a link from a source flagged in
+// s.refineSource or s.clusterRefineSource.
+void beginLimitedRefinement(SolverState& s, tbb::task_arena& arena);
+void endLimitedRefinement(SolverState& s);
 
 // refine.cpp: leaf-resolution correction of the hierarchical transport. A
 // leaf gathers through its own links and its ancestors'; an ancestor's form
