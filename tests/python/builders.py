@@ -249,3 +249,71 @@ def split_obj(src, dst, k):
                            f"{grid[i, j + 1]}")
     with open(dst, "w") as f:
         f.write("\n".join(out) + "\n")
+
+
+# --- meshes as arrays: boxes, placement, merging (large-input tests) -----------------------
+
+
+def box_mesh(lo, hi, n=1, inward=False, skip=()):
+    """The six sides of the axis-aligned box [lo, hi], each an n x n grid of quads, lit
+    outside (inward=False) or inside. `skip` names sides to leave out: "-x", "+x", "-y",
+    "+y", "-z", "+z" (the side at lo or hi along that axis). Returns vertices (V, 3),
+    face_sizes (F,), face_indices (4F,), sides in the order listed, less the skipped ones.
+    """
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    d = np.diag(hi - lo)
+    sides = {  # origin, u, v with u x v pointing out of the box
+        "-x": (lo, d[2], d[1]),
+        "+x": (lo + d[0], d[1], d[2]),
+        "-y": (lo, d[0], d[2]),
+        "+y": (lo + d[1], d[2], d[0]),
+        "-z": (lo, d[1], d[0]),
+        "+z": (lo + d[2], d[0], d[1]),
+    }
+    parts = []
+    for name, (o, u, v) in sides.items():
+        if name in skip:
+            continue
+        parts.append(quad_grid(o, v, u, n, n) if inward else quad_grid(o, u, v, n, n))
+    return merge_meshes(parts)
+
+
+def merge_meshes(parts):
+    """One mesh from a list of (vertices, face_sizes, face_indices), faces in list order."""
+    vertices, sizes, indices, offset = [], [], [], 0
+    for v, s, i in parts:
+        vertices.append(np.asarray(v, dtype=float))
+        sizes.append(np.asarray(s))
+        indices.append(np.asarray(i) + offset)
+        offset += len(v)
+    return np.concatenate(vertices), np.concatenate(sizes), np.concatenate(indices)
+
+
+def rotation_y(angle):
+    """(3, 3) rotation by `angle` radians about +y (counter-clockwise seen from above)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def placed(mesh, rotation=np.eye(3), offset=(0, 0, 0)):
+    """The mesh (vertices, face_sizes, face_indices) rotated, then translated by offset."""
+    v, s, i = mesh
+    return np.asarray(v, dtype=float) @ np.asarray(rotation).T + np.asarray(offset), s, i
+
+
+def face_rows(value, n):
+    """(n, 3) per-face values from a scalar, an RGB triple, (n,) grey values or (n, 3)."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 1 and len(a) == n and n != 3:
+        a = a[:, None]
+    return np.broadcast_to(a if a.ndim else np.full(3, a), (n, 3)).copy()
+
+
+def add_arrays(scene, mesh, reflectance, emission=None):
+    """Adds (vertices, face_sizes, face_indices) with per-face reflectance and emission
+    (see face_rows); returns the mesh id."""
+    v, s, i = mesh
+    n = len(s)
+    scene.add_mesh(v, s, i, face_rows(reflectance, n),
+                   None if emission is None else face_rows(emission, n))
+    return scene.num_meshes - 1
