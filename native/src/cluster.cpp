@@ -140,6 +140,20 @@ void buildClusters(SolverState& s) {
         cl.centroid = cl.area > 0 ? Vec3(cl.centroid / cl.area) : Vec3::Zero();
         cl.orientationUncertainty =
             cl.area > 0 ? std::clamp(1.0 - cl.areaNormal.norm() / cl.area, 0.0, 1.0) : 0.0;
+        const double nn = cl.areaNormal.norm();
+        cl.thickness = 0;
+        cl.minNormalCosine = nn > 0 ? 1.0 : -1.0;
+        if (nn > 0) {
+            const Vec3 axis = cl.areaNormal / nn;
+            for (int k = cl.firstRoot; k < cl.firstRoot + cl.numRoots; ++k) {
+                const Element& e = s.elements[s.clusterRoots[k]];
+                cl.minNormalCosine = std::min(cl.minNormalCosine, e.normal.dot(axis));
+                for (int j = 0; j < e.numCorners; ++j) {
+                    cl.thickness =
+                        std::max(cl.thickness, std::abs((e.corners[j] - cl.centroid).dot(axis)));
+                }
+            }
+        }
         cl.radius = 0;
         for (int k = cl.firstChild; k < cl.firstChild + cl.numChildren; ++k) {
             const int child = s.clusterChildren[k];

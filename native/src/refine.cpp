@@ -272,9 +272,16 @@ LinkError linkError(const SolverState& st, const Element& r, const Link& l) {
     return e;
 }
 
-// The largest orientationUncertainty of a cluster that may receive light
-// as a whole (see clusterLinkError).
+// The largest thickness, relative to its radius, of a cluster that may
+// receive light as a whole (see flatReceiver).
 constexpr double kFlatReceiver = 0.05;
+
+// Whether a cluster may receive light as a whole: every patch faces within
+// about 18 degrees of its mean normal, and they lie in one plane to within
+// kFlatReceiver of its radius.
+bool flatReceiver(const Cluster& c) {
+    return c.minNormalCosine >= 0.95 && c.thickness <= kFlatReceiver * c.radius;
+}
 
 // The oracle for a link with a cluster at either end. Its transfer is
 // bounded by rho_r * B_s * A_r * min(1, A_s / (pi g^2)), g the gap between
@@ -297,9 +304,11 @@ LinkError clusterLinkError(const SolverState& st, int r, const Link& l) {
     }
     const double bound = (nodeReflectance(st, r) * nodeRadiosity(st, s)).maxCoeff() *
                          nodeArea(st, r) * std::min(1.0, nodeArea(st, s) / (M_PI * gap * gap));
-    if (isCluster(r) && orientationUncertainty(st, r) > kFlatReceiver) {
+    if (isCluster(r) && !flatReceiver(st.clusters[~r])) {
         // A receiving cluster hands the same irradiance to all its patches:
-        // only right when they face the same way. Mixed ones split however
+        // only right when they face the same way in one plane (parallel
+        // patches at other heights, like a chair leg's top inside its seat,
+        // see different things). Mixed ones split however
         // little they get (with them, the leaf correction made for the base
         // lighting put a side-wall light 7% off naive in FE, 2.3% without).
         return {std::numeric_limits<double>::infinity(), kSplitReceiver, 0.0};

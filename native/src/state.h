@@ -50,6 +50,13 @@ struct Cluster {
     Vec3 areaNormal = Vec3::Zero();                   // sum of A_i n_i
     Eigen::Matrix3d normalSpread = Eigen::Matrix3d::Zero();  // sum of A_i n_i n_i^T
     double orientationUncertainty = 0;  // see cluster.h
+    // Largest distance of a patch corner from the plane through the centroid
+    // along areaNormal (0 for patches of one plane); scene units.
+    double thickness = 0;
+    // Smallest cosine between a patch's normal and areaNormal: 1 when all its
+    // patches face the same way (a small patch facing the other way barely
+    // moves areaNormal, but must not receive as the others do).
+    double minNormalCosine = 1;
     Rgb reflectance = Rgb::Zero();  // the largest of its patches', per channel
     Rgb radiosity = Rgb::Zero();    // area mean of its patches' radiosity
     Rgb gathered = Rgb::Zero();     // irradiance gathered over its own links
