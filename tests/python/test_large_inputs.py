@@ -11,9 +11,9 @@ this two-core machine when quiet (the whole file 80 s), about twice that when it
 HIRAD_LARGE_FACES=1000000 runs the issue's million faces: 279 s quiet (541 s shared),
 2.4 GB peak.
 
-Two solver problems are written down as strict xfails, both with clustering only: light
-reaches faces that are hidden (inside another box, or lying on the floor), and is lost
-with it; a face nearly touching another gets too much.
+Two solver problems are written down as strict xfails, both with clustering only: some
+light reaches faces hidden inside another box, and is lost with it; a face nearly touching
+another gets too much.
 """
 import ctypes
 import os
@@ -389,9 +389,11 @@ def furnished():
 
 
 CLUSTERED_LEAK = (
-    "clustered: faces hidden inside another box or lying on the floor get light (B's top "
-    "inside C up to 0.24, unclustered 0; a chair leg's top inside the seat 2.5x the chairs' "
-    "mean) and the faces just above them too little (C's top 0.18, unclustered 0.50)")
+    "clustered: faces hidden inside another box get light (B's top inside C up to 0.24, "
+    "unclustered 0: max hidden B / mean visible B 0.145 against 0.0093) and the faces just "
+    "above them too little (C's top 0.18, unclustered 0.50). A coplanar receiving cluster "
+    "shares one visibility among patches in and out of the box; splitting receiving "
+    "clusters at shadow edges brought it to 0.023 but broke the large furnace (11%)")
 
 
 @pytest.mark.parametrize("n, clustering", [(8, False), (8, True), pytest.param(
@@ -400,7 +402,7 @@ CLUSTERED_LEAK = (
 def test_intersecting_boxes_balance_energy(furnished, n, clustering):
     # Nothing escapes the room and no lit face sees the back of another (only the hidden
     # ones do), so the absorbed power is the emitted power. Measured, absorbed / emitted:
-    # walls 8 x 8 (672 faces) unclustered 0.9874, clustered 0.9795; 16 x 16 (1,824 faces)
+    # walls 8 x 8 (672 faces) unclustered 0.9874, clustered 0.9776; 16 x 16 (1,824 faces)
     # unclustered 0.989 (16 s, not run), clustered 0.950.
     if n == 8:
         scene, rho, e, hidden, solver = furnished("boxes", clustering)
@@ -415,15 +417,16 @@ def test_intersecting_boxes_balance_energy(furnished, n, clustering):
     assert ratio == pytest.approx(1.0, abs=0.025)
 
 
-@pytest.mark.parametrize("room", ["boxes", "chairs"])
-@pytest.mark.parametrize("clustering", [False, pytest.param(True, marks=pytest.mark.xfail(
-    strict=True, reason=CLUSTERED_LEAK))])
+@pytest.mark.parametrize("room, clustering", [
+    ("boxes", False), ("chairs", False), ("chairs", True),
+    pytest.param("boxes", True, marks=pytest.mark.xfail(strict=True, reason=CLUSTERED_LEAK))])
 def test_hidden_faces_stay_dark(furnished, room, clustering):
     # A face inside another box, or lying on the floor facing it, sees only the backs of
     # faces: B = 0, but for light from elements that straddle the box's walls. Measured,
     # max hidden B / mean visible B of the furniture: boxes unclustered 0.0093, clustered
-    # 0.145; chairs unclustered 0.0069, clustered 2.52 (a leg's top inside the seat gets the
-    # seat top's radiosity; the legs' bottoms get about the floor's).
+    # 0.145; chairs unclustered 0.0069, clustered 0.0142. (Chairs clustered, before a
+    # receiving cluster's patches had to all face its way in one plane: 2.52, a leg's top
+    # inside the seat got the seat top's radiosity, the legs' bottoms the floor's.)
     scene, _, _, hidden, solver = furnished(room, clustering)
     b = solver.face_radiosity()[:, 0]
     furniture = np.arange(len(b)) >= scene.mesh_range(1)["first_face"]
