@@ -506,8 +506,8 @@ int run(const Options& opt) {
         for (const hirad::Clustering c : opt.clustering) {
             SolverSettings s = defaults;
             s.clustering = c;
-            const std::string label = std::to_string(k * k) +
-                                      (c == hirad::Clustering::kOn ? " clustered" : " all-pairs");
+            const std::string label =
+                std::to_string(k * k) + (c == hirad::Clustering::kOn ? " clustered" : " all-pairs");
             printRow(label, bench.run(v, s), bench.samples, bench.reference);
         }
     }

@@ -423,7 +423,6 @@ inline ScaleScene furnishedRoom(int targetFaces) {
 
 // --- the subdivided Cornell box -------------------------------------------------------
 
-
 // The Cornell box of `objPath` (scenes/cornell_box.obj: millimetres, y up, 19 faces) with
 // its 17 planar quads split k x k, k the closest to `targetFaces` faces in all (8 for
 // 1k, 24 for 10k, 77 for 100k, 243 for 1M). The same scene as splitScene(base,

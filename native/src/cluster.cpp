@@ -157,8 +157,8 @@ void buildClusters(SolverState& s) {
         cl.radius = 0;
         for (int k = cl.firstChild; k < cl.firstChild + cl.numChildren; ++k) {
             const int child = s.clusterChildren[k];
-            cl.radius = std::max(cl.radius, (nodeCentroid(s, child) - cl.centroid).norm() +
-                                                nodeRadius(s, child));
+            cl.radius = std::max(
+                cl.radius, (nodeCentroid(s, child) - cl.centroid).norm() + nodeRadius(s, child));
         }
     }
     s.clusterLinks.assign(s.clusters.size(), {});
@@ -231,8 +231,7 @@ namespace {
 // A point on the node for shadow sample (u, a, b) in [0,1)^3 and the normal
 // there: on a cluster, the root patch at area fraction u of its range, then
 // point (a, b) on it; on an element, point (a, b).
-void samplePoint(const SolverState& s, int node, double u, double a, double b, Vec3& x,
-                 Vec3& n) {
+void samplePoint(const SolverState& s, int node, double u, double a, double b, Vec3& x, Vec3& n) {
     if (!isCluster(node)) {
         const Element& el = s.elements[node];
         x = elementPoint(el, a, b);
@@ -244,9 +243,7 @@ void samplePoint(const SolverState& s, int node, double u, double a, double b, V
     const double target = first[0] + u * (first[c.numRoots] - first[0]);
     const double* it = std::upper_bound(first + 1, first + c.numRoots, target);
     const SolverState::RootShape& r = s.clusterRootShapes[c.firstRoot + (it - (first + 1))];
-    auto corner = [&](int k) {
-        return Vec3(r.corners[k][0], r.corners[k][1], r.corners[k][2]);
-    };
+    auto corner = [&](int k) { return Vec3(r.corners[k][0], r.corners[k][1], r.corners[k][2]); };
     // As elementPoint: bilinear on quads, the area-preserving warp on triangles.
     if (r.numCorners == 4) {
         x = (1 - a) * (1 - b) * corner(0) + a * (1 - b) * corner(1) + a * b * corner(2) +
@@ -265,8 +262,7 @@ bool inFrontOf(const Element& e, const Vec3& c, double r) {
 
 }  // namespace
 
-bool makeClusterLink(const SolverState& s, int receiver, int source, Link& out,
-                     RayCounter& rays) {
+bool makeClusterLink(const SolverState& s, int receiver, int source, Link& out, RayCounter& rays) {
     const Vec3 cr = nodeCentroid(s, receiver), cs = nodeCentroid(s, source);
     const double rr = nodeRadius(s, receiver), rs = nodeRadius(s, source);
     if (!isCluster(receiver) && !inFrontOf(s.elements[receiver], cs, rs)) return false;
@@ -323,9 +319,9 @@ bool makeClusterLink(const SolverState& s, int receiver, int source, Link& out,
     rays.count += valid;
     const auto t0 = std::chrono::steady_clock::now();
     s.visibility->unblocked(origins, targets, valid, open);
-    rays.nanoseconds += std::chrono::duration_cast<std::chrono::nanoseconds>(
-                            std::chrono::steady_clock::now() - t0)
-                            .count();
+    rays.nanoseconds +=
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0)
+            .count();
     int unblocked = 0;
     for (int i = 0; i < valid; ++i) unblocked += open[i];
     out.visibility = float(double(unblocked) / valid);

@@ -64,8 +64,7 @@ double orientationUncertainty(const SolverState& s, int node);
 // no sampled pair faced each other). A cluster's link to itself has F = 0
 // and only refines. Returns false when the two cannot exchange light (a
 // patch's plane has the other wholly behind it).
-bool makeClusterLink(const SolverState& s, int receiver, int source, Link& out,
-                     RayCounter& rays);
+bool makeClusterLink(const SolverState& s, int receiver, int source, Link& out, RayCounter& rays);
 
 // The kernel's relative spread between two nodes whose bounding spheres,
 // radii summing to `radii`, are `distance` apart: ((d + r) / (d - r))^2 - 1,

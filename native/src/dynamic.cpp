@@ -85,8 +85,7 @@ Rgb pullRadiosity(std::vector<Element>& elements, int e) {
 
 void pullFacesRadiosity(SolverState& s, const std::vector<int>& faces) {
     for (int face : faces) {
-        for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face];
-             ++r) {
+        for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face]; ++r) {
             pullRadiosity(s.elements, r);
         }
     }
@@ -106,8 +105,7 @@ void setFacesEmission(SolverState& s, const std::vector<int>& faces,
         auto first = std::lower_bound(order.begin(), order.end(), face,
                                       [&](int k, int f) { return lights[k].face < f; });
         leaves.clear();
-        for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face];
-             ++r) {
+        for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face]; ++r) {
             collectLeaves(s, r, leaves);
         }
         const Rgb base = s.scene.emission(face);

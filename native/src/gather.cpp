@@ -67,16 +67,15 @@ void buildGatherLinks(SolverState& st, tbb::task_arena& arena) {
     st.gatherLinks.resize(st.gatherStart[n + nc]);
     st.gatherLinks.shrink_to_fit();
     arena.execute([&] {
-        tbb::parallel_for(tbb::blocked_range<int>(0, n + nc, 256),
-                          [&](const tbb::blocked_range<int>& range) {
-                              for (int i = range.begin(); i < range.end(); ++i) {
-                                  SolverState::GatherLink* out =
-                                      st.gatherLinks.data() + st.gatherStart[i];
-                                  for (const Link& l : listOf(i)) {
-                                      *out++ = {l.source, l.formFactor * l.visibility};
-                                  }
-                              }
-                          });
+        tbb::parallel_for(
+            tbb::blocked_range<int>(0, n + nc, 256), [&](const tbb::blocked_range<int>& range) {
+                for (int i = range.begin(); i < range.end(); ++i) {
+                    SolverState::GatherLink* out = st.gatherLinks.data() + st.gatherStart[i];
+                    for (const Link& l : listOf(i)) {
+                        *out++ = {l.source, l.formFactor * l.visibility};
+                    }
+                }
+            });
     });
     st.gatherStale = false;
 }
@@ -136,29 +135,28 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
             const int p = st.clusters[c].parent;
             above[c] = (p >= 0 ? above[p] : Rgb::Zero()) + st.clusters[c].gathered;
         }
-        tbb::parallel_for(tbb::blocked_range<int>(0, st.numRoots, 16),
-                          [&](const tbb::blocked_range<int>& range) {
-                              for (int root = range.begin(); root < range.end(); ++root) {
-                                  const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
-                                  const Rgb br = pushPull(st.elements, root, h, change[root]);
-                                  if (nc > 0) {
-                                      rootPower[st.rootPosition[root] + 1] =
-                                          st.elements[root].area * br;
-                                  }
-                              }
-                          });
+        tbb::parallel_for(
+            tbb::blocked_range<int>(0, st.numRoots, 16), [&](const tbb::blocked_range<int>& range) {
+                for (int root = range.begin(); root < range.end(); ++root) {
+                    const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
+                    const Rgb br = pushPull(st.elements, root, h, change[root]);
+                    if (nc > 0) {
+                        rootPower[st.rootPosition[root] + 1] = st.elements[root].area * br;
+                    }
+                }
+            });
         if (nc > 0) {
             // Cluster radiosity: the area mean of its roots'.
             for (size_t k = 1; k < rootPower.size(); ++k) rootPower[k] += rootPower[k - 1];
-            tbb::parallel_for(tbb::blocked_range<int>(0, nc, 1024),
-                              [&](const tbb::blocked_range<int>& range) {
-                                  for (int c = range.begin(); c < range.end(); ++c) {
-                                      Cluster& cl = st.clusters[c];
-                                      const Rgb p = rootPower[cl.firstRoot + cl.numRoots] -
-                                                    rootPower[cl.firstRoot];
-                                      cl.radiosity = cl.area > 0 ? Rgb(p / cl.area) : Rgb::Zero();
-                                  }
-                              });
+            tbb::parallel_for(
+                tbb::blocked_range<int>(0, nc, 1024), [&](const tbb::blocked_range<int>& range) {
+                    for (int c = range.begin(); c < range.end(); ++c) {
+                        Cluster& cl = st.clusters[c];
+                        const Rgb p =
+                            rootPower[cl.firstRoot + cl.numRoots] - rootPower[cl.firstRoot];
+                        cl.radiosity = cl.area > 0 ? Rgb(p / cl.area) : Rgb::Zero();
+                    }
+                });
         }
     });
     double maxChange = 0, maxB = 0;

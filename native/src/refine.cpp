@@ -314,9 +314,8 @@ LinkError clusterLinkError(const SolverState& st, int r, const Link& l) {
         return {std::numeric_limits<double>::infinity(), kSplitReceiver, 0.0};
     }
     const bool shadow = (l.visibility > 0 && l.visibility < 1) || l.horizon;
-    const double u = shadow ? 1.0
-                            : std::min(1.0, double(std::max(l.receiverVariation,
-                                                            l.sourceVariation)));
+    const double u =
+        shadow ? 1.0 : std::min(1.0, double(std::max(l.receiverVariation, l.sourceVariation)));
     return {bound * u, larger, 0.0};
 }
 
@@ -578,7 +577,8 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
     if (st.refineLimited) st.candidateElement.resize(st.elements.size(), 0);
     auto addCandidate = [&](int node) {
         if (!st.refineLimited) return;
-        std::uint8_t& flag = isCluster(node) ? st.candidateCluster[~node] : st.candidateElement[node];
+        std::uint8_t& flag =
+            isCluster(node) ? st.candidateCluster[~node] : st.candidateElement[node];
         if (!flag) st.refineCandidates.push_back(node);
         flag = 1;
     };
@@ -606,21 +606,20 @@ void beginLimitedRefinement(SolverState& st, tbb::task_arena& arena) {
     st.candidateElement.assign(n, 0);
     st.candidateCluster.assign(nc, 0);
     arena.execute([&] {
-        tbb::parallel_for(tbb::blocked_range<int>(0, n + nc, 1024),
-                          [&](const tbb::blocked_range<int>& range) {
-                              for (int i = range.begin(); i < range.end(); ++i) {
-                                  const int node = i < n ? i : ~(i - n);
-                                  bool any = false;
-                                  for (const Link& l : nodeLinks(st, node)) {
-                                      if (sourceFlag(st, l.source) != kRefineNone) {
-                                          any = true;
-                                          break;
-                                      }
-                                  }
-                                  (i < n ? st.candidateElement[i] : st.candidateCluster[i - n]) =
-                                      any ? 1 : 0;
-                              }
-                          });
+        tbb::parallel_for(
+            tbb::blocked_range<int>(0, n + nc, 1024), [&](const tbb::blocked_range<int>& range) {
+                for (int i = range.begin(); i < range.end(); ++i) {
+                    const int node = i < n ? i : ~(i - n);
+                    bool any = false;
+                    for (const Link& l : nodeLinks(st, node)) {
+                        if (sourceFlag(st, l.source) != kRefineNone) {
+                            any = true;
+                            break;
+                        }
+                    }
+                    (i < n ? st.candidateElement[i] : st.candidateCluster[i - n]) = any ? 1 : 0;
+                }
+            });
     });
     st.refineCandidates.clear();
     for (int i = 0; i < n; ++i) {
@@ -695,17 +694,16 @@ Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius
     if (ratio < 1) {
         const Vec3 w = d / dist;
         const double cosR = leaf.normal.dot(w);
-        const Rgb model = cosR > 0 ? Rgb(projectedArea(st, node, -w) * cosR /
-                                         (M_PI * dist * dist) * c.radiosity)
-                                   : Rgb(Rgb::Zero());
+        const Rgb model =
+            cosR > 0 ? Rgb(projectedArea(st, node, -w) * cosR / (M_PI * dist * dist) * c.radiosity)
+                     : Rgb(Rgb::Zero());
         if (ratio < far) return model;
         // Nearer, the model's error grows as ratio^2 (the kernel's curvature
         // across the cluster) plus its orientation error: good enough when
         // that is a small part of what the leaf receives, unless the
         // cluster reaches across the leaf's horizon.
         const bool straddles = std::abs(d.dot(leaf.normal)) < c.radius;
-        if (!straddles &&
-            model.maxCoeff() * (ratio * ratio + c.orientationUncertainty) < budget) {
+        if (!straddles && model.maxCoeff() * (ratio * ratio + c.orientationUncertainty) < budget) {
             return model;
         }
     }
@@ -773,8 +771,8 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             auto fromCluster = [&](const Link& l) {
                 const Rgb t = double(l.formFactor) * l.visibility * nodeRadiosity(st, l.source);
                 hierarchical += t;
-                exact += double(l.visibility) *
-                         clusterLightAt(st, leaf, leafRadius, budget, l.source);
+                exact +=
+                    double(l.visibility) * clusterLightAt(st, leaf, leafRadius, budget, l.source);
             };
             for (const Link& l : st.links[li]) {
                 if (isCluster(l.source)) {

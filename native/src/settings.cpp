@@ -35,8 +35,11 @@ std::string SolverSettings::ToString() const {
     std::ostringstream s;
     s << "SolverSettings(bf_epsilon=" << bfEpsilon << ", min_area=" << minArea
       << ", visibility_rays=" << visibilityRays << ", max_iterations=" << maxIterations
-      << ", tolerance=" << tolerance << ", threads=" << threads << ", seed=" << seed << ", clustering="
-      << (clustering == Clustering::kAuto ? "auto" : clustering == Clustering::kOn ? "on" : "off")
+      << ", tolerance=" << tolerance << ", threads=" << threads << ", seed=" << seed
+      << ", clustering="
+      << (clustering == Clustering::kAuto ? "auto"
+          : clustering == Clustering::kOn ? "on"
+                                          : "off")
       << ")";
     return s.str();
 }

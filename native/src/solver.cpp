@@ -63,9 +63,9 @@ void countStats(const SolverState& st, SolverStats& s) {
         st.gatherStart.capacity() * sizeof(std::int64_t));
     // A link is kept twice: as a Link on its receiver (for refinement and
     // updates) and as a GatherLink (what sweeps read).
-    s.linkBytes = linkCapacity * static_cast<std::int64_t>(sizeof(Link)) +
-                  static_cast<std::int64_t>(st.gatherLinks.capacity() *
-                                            sizeof(SolverState::GatherLink));
+    s.linkBytes =
+        linkCapacity * static_cast<std::int64_t>(sizeof(Link)) +
+        static_cast<std::int64_t>(st.gatherLinks.capacity() * sizeof(SolverState::GatherLink));
     s.peakMemoryBytes = peakResidentBytes();
 }
 

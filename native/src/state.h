@@ -44,12 +44,12 @@ inline bool isCluster(int node) { return node < 0; }
 // leaves its centroid with the intensity of their projected area; as a
 // receiver, what it gathers is pushed down to every patch under it.
 struct Cluster {
-    Vec3 centroid = Vec3::Zero();  // area-weighted centroid of its patches
-    double radius = 0;             // of a sphere about centroid holding its patches
-    double area = 0;               // sum of its patches' (one-sided) areas
-    Vec3 areaNormal = Vec3::Zero();                   // sum of A_i n_i
+    Vec3 centroid = Vec3::Zero();    // area-weighted centroid of its patches
+    double radius = 0;               // of a sphere about centroid holding its patches
+    double area = 0;                 // sum of its patches' (one-sided) areas
+    Vec3 areaNormal = Vec3::Zero();  // sum of A_i n_i
     Eigen::Matrix3d normalSpread = Eigen::Matrix3d::Zero();  // sum of A_i n_i n_i^T
-    double orientationUncertainty = 0;  // see cluster.h
+    double orientationUncertainty = 0;                       // see cluster.h
     // Largest distance of a patch corner from the plane through the centroid
     // along areaNormal (0 for patches of one plane); scene units.
     double thickness = 0;
@@ -105,8 +105,8 @@ struct SolverState {
     // The cluster hierarchy (cluster.h); all empty for an unclustered solve.
     // clusters[0] is the top; a cluster comes after its parent.
     std::vector<Cluster> clusters;
-    std::vector<int> clusterChildren;  // node ids (root patches and clusters)
-    std::vector<int> clusterRoots;     // root ids, each cluster's a contiguous range
+    std::vector<int> clusterChildren;     // node ids (root patches and clusters)
+    std::vector<int> clusterRoots;        // root ids, each cluster's a contiguous range
     std::vector<double> clusterRootArea;  // prefix sums of root area over clusterRoots
     // The roots' corners and normals in clusterRoots order, in float: shadow
     // rays of cluster links sample them (side by side, unlike the elements).
@@ -116,9 +116,9 @@ struct SolverState {
         int numCorners;
     };
     std::vector<RootShape> clusterRootShapes;
-    std::vector<int> rootCluster;         // per root patch: the cluster holding it
-    std::vector<int> rootPosition;        // per root patch: its index in clusterRoots
-    std::vector<std::vector<Link>> clusterLinks;  // the links along which cluster c gathers
+    std::vector<int> rootCluster;                   // per root patch: the cluster holding it
+    std::vector<int> rootPosition;                  // per root patch: its index in clusterRoots
+    std::vector<std::vector<Link>> clusterLinks;    // the links along which cluster c gathers
     std::vector<std::uint8_t> clusterRefineSource;  // as refineSource, per cluster
 
     // The links as the gather reads them: per receiver (elements, then

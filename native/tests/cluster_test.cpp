@@ -121,8 +121,8 @@ TEST(ClusterTest, ProjectedAreaOfABoxIsNeverBelowTheTruth) {
 TEST(ClusterTest, GeometryAndRootRangesAddUp) {
     std::vector<Element> roots;
     for (int i = 0; i < 40; ++i) {
-        roots.push_back(square(Vec3(i % 7, i / 7, 0.1 * i), Vec3(0, 0, i % 2 ? 1 : -1),
-                               0.5 + 0.01 * i));
+        roots.push_back(
+            square(Vec3(i % 7, i / 7, 0.1 * i), Vec3(0, 0, i % 2 ? 1 : -1), 0.5 + 0.01 * i));
     }
     auto state = stateOf(roots);
     SolverState& s = *state;
@@ -151,7 +151,8 @@ TEST(ClusterTest, GeometryAndRootRangesAddUp) {
     for (int r = 0; r < s.numRoots; ++r) {
         const Cluster& cl = s.clusters[s.rootCluster[r]];
         bool found = false;
-        for (int k = cl.firstRoot; k < cl.firstRoot + cl.numRoots; ++k) found |= s.clusterRoots[k] == r;
+        for (int k = cl.firstRoot; k < cl.firstRoot + cl.numRoots; ++k)
+            found |= s.clusterRoots[k] == r;
         EXPECT_TRUE(found) << "root " << r;
     }
 }

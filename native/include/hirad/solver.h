@@ -21,8 +21,8 @@ struct SolverStats {
     std::int64_t rootPatches = 0;
     std::int64_t elements = 0;  // all quadtree nodes, roots included
     std::int64_t leaves = 0;
-    std::int64_t links = 0;     // patch and cluster links
-    std::int64_t clusters = 0;  // cluster nodes above the root patches (0: unclustered)
+    std::int64_t links = 0;       // patch and cluster links
+    std::int64_t clusters = 0;    // cluster nodes above the root patches (0: unclustered)
     std::int64_t rays = 0;        // shadow rays cast by the last solve
     std::int64_t iterations = 0;  // refinement passes
     std::int64_t sweeps = 0;      // gather + push-pull sweeps
