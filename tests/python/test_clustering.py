@@ -117,8 +117,9 @@ def split_box(tmp_path_factory):
 
 
 # Measured on the 304-face box with both lights (15 lit faces): AR 2.4%, FE 3.5%; the same
-# box unclustered: 2.3% and 2.3% (test_dynamic.py, on the unsplit box, bounds 2% and 5%). AR's refinement reaches the lit faces
-# through the clusters above them; the transport correction stays the base solution's.
+# box unclustered: 2.3% and 2.3% (test_dynamic.py, on the unsplit box, bounds 2% and 5%).
+# AR's refinement reaches the lit faces through the clusters above them; the transport
+# correction stays the base solution's.
 @pytest.mark.parametrize("method, bound", [("ar", 0.035), ("fe", 0.05)])
 def test_clustered_update_matches_naive(split_box, method, bound):
     scene, _, adds, naive = split_box
