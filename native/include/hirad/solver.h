@@ -152,7 +152,8 @@ class Solver {
     // and changes nothing), then the lights change and the solution is
     // updated once by `method` (one naive solve, or one incremental solve
     // over all the faces touched). Returns the ids of the added lights, in
-    // order. Lights added this way are not folded on removal.
+    // order. An AR batch folds like one light: once all the lights it added or
+    // changed are gone (see setFoldOnRemove).
     struct NewLight {
         int face = 0;
         std::vector<Vec3> polygon;  // a polygon light, or (when maskHeight > 0) ...
