@@ -178,6 +178,7 @@ int refineForLight(SolverState& s, const LightRecord& light) {
     }
     const int after = static_cast<int>(s.elements.size());
     s.links.resize(after);
+    if (after > before) s.gatherStale = true;
     markContacts(s, before, after);
     return after - before;
 }

@@ -83,9 +83,13 @@ void buildGatherLinks(SolverState& st, tbb::task_arena& arena) {
 }  // namespace
 
 double gatherSweep(SolverState& st, tbb::task_arena& arena) {
-    if (st.gatherStale) buildGatherLinks(st, arena);
     const int n = static_cast<int>(st.elements.size());
     const int nc = static_cast<int>(st.clusters.size());
+    // New elements (AR's Intersection splits nodes before any link changes)
+    // move the clusters' receiver slots: rebuild then too.
+    if (st.gatherStale || st.gatherStart.size() != size_t(n + nc + 1)) {
+        buildGatherLinks(st, arena);
+    }
     std::vector<SweepChange> change(st.numRoots);
     // The sources' radiosities side by side: the links read them in no
     // particular order, and whole elements would crowd them out of cache.

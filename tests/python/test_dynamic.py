@@ -165,6 +165,28 @@ def test_light_edge_is_sharp_in_radiosity_at(method):
     np.testing.assert_allclose(inside - outside, LIGHT, rtol=1e-3)
 
 
+@pytest.mark.parametrize("clustering", [False, True])
+def test_ar_that_only_splits_the_light_face(clustering):
+    # bf_epsilon 1: no link refines, but AR's Intersection still splits the back wall down to
+    # the light's edges. The sweeps must see the new elements (a stale gather layout crashed
+    # here, in a lightmap sequence). The back wall's mean emission is the light's coverage of
+    # it times its radiance: area(quad) / area(wall) = 42,300 / 303,377 (by the shoelace
+    # formula), within the finest elements' share of the edge.
+    scene, face = cornell()
+    f = face["back_wall"]
+    s = _hirad.Solver(scene, bf_epsilon=1.0, clustering=clustering)
+    s.solve()
+    s.add_light(f, BACK_QUAD, LIGHT, method="ar")
+    st = s.stats()
+    assert st["elements_added"] > 0 and st["links_added"] == 0
+    el = s.elements()
+    leaves = el["leaf"] & (el["face"] == f)
+    mean_e = (el["emission"][leaves] * el["area"][leaves, None]).sum(0) / el["area"][leaves].sum()
+    wall = 549.6 * 548.8 + 0.5 * 548.8 * 6.4  # the back wall quad (shoelace)
+    np.testing.assert_allclose(mean_e, LIGHT * 42300.0 / wall, rtol=0.01)
+    assert np.all(np.isfinite(s.face_radiosity()))
+
+
 def test_full_mask_equals_emitting_face():
     scene, face = cornell()
     f = face["back_wall"]
