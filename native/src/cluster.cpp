@@ -291,9 +291,7 @@ bool makeClusterLink(const SolverState& s, int receiver, int source, Link& out, 
     const int n = s.settings.visibilityRays;
     out.visibility = 1;
     if (n == 0) return true;
-    SplitMix64 rng{s.settings.seed * 0xD1B54A32D192ED03ull ^
-                   (std::uint64_t(std::uint32_t(receiver)) << 32 | std::uint32_t(source))};
-    rng.next();
+    SplitMix64 rng = linkRng(s.settings.seed, 0xD1B54A32D192ED03ull, receiver, source);
     double ra[1024], rb[1024], sa[1024], sb[1024];
     nRooks(rng, n, ra, rb);
     nRooks(rng, n, sa, sb);
@@ -316,12 +314,7 @@ bool makeClusterLink(const SolverState& s, int receiver, int source, Link& out, 
         out.horizon = true;
         return true;
     }
-    rays.count += valid;
-    const auto t0 = std::chrono::steady_clock::now();
-    s.visibility->unblocked(origins, targets, valid, open);
-    rays.nanoseconds +=
-        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0)
-            .count();
+    castShadowRays(*s.visibility, origins, targets, valid, open, rays);
     int unblocked = 0;
     for (int i = 0; i < valid; ++i) unblocked += open[i];
     out.visibility = float(double(unblocked) / valid);

@@ -152,9 +152,7 @@ void linkVisibility(const SolverState& st, int ri, int si, Link& l, RayCounter& 
     if (n == 0) return;
     const Element& r = st.elements[ri];
     const Element& s = st.elements[si];
-    SplitMix64 rng{st.settings.seed * 0x9E3779B97F4A7C15ull ^
-                   (std::uint64_t(std::uint32_t(ri)) << 32 | std::uint32_t(si))};
-    rng.next();
+    SplitMix64 rng = linkRng(st.settings.seed, 0x9E3779B97F4A7C15ull, ri, si);
     double rs[1024], rt[1024], ss[1024], sst[1024];
     nRooks(rng, n, rs, rt);
     nRooks(rng, n, ss, sst);
@@ -175,11 +173,7 @@ void linkVisibility(const SolverState& st, int ri, int si, Link& l, RayCounter& 
         l.visibility = 0;
         return;
     }
-    rays.count += valid;
-    const auto t0 = std::chrono::steady_clock::now();
-    st.visibility->unblocked(origins, targets, valid, open);
-    const auto t1 = std::chrono::steady_clock::now();
-    rays.nanoseconds += std::chrono::duration_cast<std::chrono::nanoseconds>(t1 - t0).count();
+    castShadowRays(*st.visibility, origins, targets, valid, open, rays);
     int unblocked = 0, hitR[4] = {0}, totR[4] = {0}, hitS[4] = {0}, totS[4] = {0};
     for (int i = 0; i < valid; ++i) {
         unblocked += open[i];

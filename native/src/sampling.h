@@ -2,6 +2,7 @@
 // links (refine.cpp) and the cluster links (cluster.cpp).
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <utility>
 
@@ -40,5 +41,27 @@ struct RayCounter {
     std::int64_t count = 0;
     std::int64_t nanoseconds = 0;
 };
+
+// The jitter of the shadow rays of link receiver <- source: seeded by
+// (seed, receiver, source), so results do not depend on threads or order;
+// `salt` tells the kinds of links apart.
+inline SplitMix64 linkRng(std::uint64_t seed, std::uint64_t salt, int receiver, int source) {
+    SplitMix64 rng{seed * salt ^
+                   (std::uint64_t(std::uint32_t(receiver)) << 32 | std::uint32_t(source))};
+    rng.next();
+    return rng;
+}
+
+// visibility.unblocked(origins, targets, n, open), counted and timed in rays.
+template <class Visibility, class Vec>
+void castShadowRays(const Visibility& visibility, const Vec* origins, const Vec* targets, int n,
+                    std::uint8_t* open, RayCounter& rays) {
+    rays.count += n;
+    const auto t0 = std::chrono::steady_clock::now();
+    visibility.unblocked(origins, targets, n, open);
+    rays.nanoseconds +=
+        std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0)
+            .count();
+}
 
 }  // namespace hirad
