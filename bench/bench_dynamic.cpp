@@ -28,6 +28,8 @@
 //   others  the "all" points less those on faces with a light on: transport only,
 //           without the light's own (per-element constant) emission.
 // "vs base" is the "all" difference from the base solution: how much the lights matter.
+// "naive s+1" is naive again with the next seed (other shadow-ray jitter), compared with
+// naive: the floor, how far apart two equally valid ground truths are.
 // Everything runs in this process (the incremental solvers must live across steps), so
 // there is no per-solve peak-memory column as in bench_solve.
 
@@ -437,28 +439,61 @@ ExperimentResult runExperiment(const Experiment& ex) {
         Snapshot naive;
         double naiveSeconds = 0;
         if (!step.againstBase) {
-            try {
+            // One naive path: returns the solver after its last full solve and the seconds
+            // of that solve; `pathSeconds` gets the whole path's.
+            auto naivePath = [&](const SolverSettings& settings, double& seconds,
+                                 double& pathSeconds) {
                 const auto pathStart = Clock::now();
-                Solver solver(*ex.scene, ex.settings);
+                auto solver = std::make_unique<Solver>(*ex.scene, settings);
                 const std::vector<int> on = lightsAfter(ex, i);
                 auto start = Clock::now();
-                if (on.empty()) solver.solve();
+                if (on.empty()) solver->solve();
                 for (int l : on) {
                     start = Clock::now();
-                    addLight(solver, ex.lights[l], UpdateMethod::kNaive);
+                    addLight(*solver, ex.lights[l], UpdateMethod::kNaive);
                 }
-                naiveSeconds = secondsSince(start);
-                const double pathSeconds = secondsSince(pathStart);
-                naive = snapshot(solver, ex.probes);
+                seconds = secondsSince(start);
+                pathSeconds = secondsSince(pathStart);
+                return solver;
+            };
+            try {
+                double pathSeconds = 0;
+                const auto solver = naivePath(ex.settings, naiveSeconds, pathSeconds);
+                naive = snapshot(*solver, ex.probes);
                 const double vsBase =
                     base.empty() ? std::nan("") : relativeL2(ex.probes[0], naive[0], base[0]);
-                printRow(step.label, "naive", naiveSeconds, solver.stats(), -1, {}, vsBase, 0.0);
-                if (on.size() > 1) {
+                printRow(step.label, "naive", naiveSeconds, solver->stats(), -1, {}, vsBase, 0.0);
+                const size_t on = lightsAfter(ex, i).size();
+                if (on > 1) {
                     std::printf(
                         "%-21s (naive path: %zu full solves, %.3f s in all; the table "
                         "counts the last)\n",
-                        "", on.size(), pathSeconds);
+                        "", on, pathSeconds);
                 }
+                // The floor: naive again with the next seed (other shadow-ray jitter). Two
+                // equally valid ground truths differ by this much; no update can be
+                // measured closer to naive than that.
+                SolverSettings other = ex.settings;
+                other.seed += 1;
+                double otherSeconds = 0;
+                const auto again = naivePath(other, otherSeconds, pathSeconds);
+                const Snapshot floor = snapshot(*again, ex.probes);
+                Row row;
+                row.experiment = ex.title;
+                row.step = step.label;
+                row.method = "naive s+1";
+                row.seconds = otherSeconds;
+                row.speedup = naiveSeconds / otherSeconds;
+                row.compared = true;
+                Errors e;
+                e.have = true;
+                row.errAll = e.all = relativeL2(ex.probes[0], floor[0], naive[0]);
+                row.errBand = e.band = relativeL2(band, floor[step.band], naive[step.band]);
+                row.errOthers = e.others = relativeL2(ex.probes[0], floor[0], naive[0], litFaces);
+                rows.push_back(row);
+                printRow(step.label, row.method, otherSeconds, again->stats(), -1, e,
+                         base.empty() ? std::nan("") : relativeL2(ex.probes[0], floor[0], base[0]),
+                         0.0);
             } catch (const std::exception& e) {
                 printFailure(step.label, "naive", e.what());
             }

@@ -102,6 +102,7 @@ void setFacesEmission(SolverState& s, const std::vector<int>& faces,
               [&](int a, int b) { return lights[a].face < lights[b].face; });
     std::vector<int> leaves;
     for (int face : faces) {
+        if (!s.emissionChangedFaces.empty()) s.emissionChangedFaces[face] = 1;
         auto first = std::lower_bound(order.begin(), order.end(), face,
                                       [&](int k, int f) { return lights[k].face < f; });
         leaves.clear();
@@ -205,10 +206,17 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     s.refineSource.clear();
     s.clusterRefineSource.clear();
     constexpr int kMaxSweeps = 5000;
-    double change = gatherChange(s, arena);
-    for (int k = 0; k < kMaxSweeps && change >= s.settings.tolerance; ++k) {
-        change = gatherChange(s, arena);
-    }
+    auto converge = [&] {
+        double change = gatherChange(s, arena);
+        for (int k = 0; k < kMaxSweeps && change >= s.settings.tolerance; ++k) {
+            change = gatherChange(s, arena);
+        }
+        return change;
+    };
+    // The leaf-resolution transport correction for the new emission, then
+    // the sweeps.
+    correctTransportForEmission(s, arena);
+    const double change = converge();
     s.stats.lastChange = change;
 }
 

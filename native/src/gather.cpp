@@ -24,12 +24,17 @@ struct SweepChange {
 };
 
 // Returns the element's new radiosity; records in `seen` the leaves below it.
-Rgb pushPull(std::vector<Element>& elements, int e, const Rgb& above, SweepChange& seen) {
+// add: SolverState::transportAdd.
+Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& add, int e,
+             const Rgb& above, SweepChange& seen) {
     Element& el = elements[e];
     const Rgb h = above + el.gathered;
     Rgb b;
     if (el.leaf()) {
         el.irradiance = el.transportScale * h;
+        if (e < static_cast<int>(add.size())) {
+            el.irradiance = (el.irradiance + add[e].cast<double>()).max(0.0);
+        }
         b = el.emission + el.reflectance * el.irradiance;
         seen.change = std::max(seen.change, (b - el.radiosity).abs().maxCoeff());
         seen.radiosity = std::max(seen.radiosity, b.maxCoeff());
@@ -38,7 +43,7 @@ Rgb pushPull(std::vector<Element>& elements, int e, const Rgb& above, SweepChang
         Rgb emission = Rgb::Zero();
         const int first = el.firstChild;
         for (int c = first; c < first + 4; ++c) {
-            const Rgb bc = pushPull(elements, c, h, seen);
+            const Rgb bc = pushPull(elements, add, c, h, seen);
             const double w = elements[c].area / el.area;
             b += w * bc;
             emission += w * elements[c].emission;
@@ -143,7 +148,7 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
             tbb::blocked_range<int>(0, st.numRoots, 16), [&](const tbb::blocked_range<int>& range) {
                 for (int root = range.begin(); root < range.end(); ++root) {
                     const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
-                    const Rgb br = pushPull(st.elements, root, h, change[root]);
+                    const Rgb br = pushPull(st.elements, st.transportAdd, root, h, change[root]);
                     if (nc > 0) {
                         rootPower[st.rootPosition[root] + 1] = st.elements[root].area * br;
                     }

@@ -708,104 +708,309 @@ Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius
     return sum;
 }
 
+namespace {
+
+// What link l brings to `leaf` with the leaf's own mean form factor fLeaf,
+// visibility left out, for the source-side values value(e) (radiosity, or a
+// change of emission). A coarse source's mean radiosity is right on average
+// but not for every receiver: the point kernel from the leaf weights the
+// source's parts unequally, and in a room the two correlate (the bright
+// middle of a floor sees more of the ceiling than its dim edges), so the
+// plain mean loses energy link by link (4% of the indirect light of an empty
+// Cornell box). Where the kernel varies across a source with children, its
+// descendants down to kSourceDepth levels (or leaves) weight their values by
+// the point kernel cos cos A / r^2 from the leaf's centre, normalised to
+// fLeaf. A uniform value is left as it is (a closed room still gives
+// E / (1 - rho)).
+// uniform: the value is the same all over the source.
+template <class Value>
+Rgb exactFrom(const SolverState& st, const Element& leaf, const Link& l, double fLeaf,
+              const Value& value, bool uniform) {
+    const Element& src = st.elements[l.source];
+    if (uniform || src.leaf() || l.sourceVariation < kSmoothKernelVariation) {
+        return fLeaf * value(l.source);
+    }
+    Rgb t = Rgb::Zero();
+    double wsum = 0;
+    int stack[4 * kSourceDepth], depth[4 * kSourceDepth], top = 0;
+    for (int c = src.firstChild; c < src.firstChild + 4; ++c) stack[top] = c, depth[top++] = 1;
+    while (top > 0) {
+        --top;
+        const int c = stack[top], level = depth[top];
+        const Element& part = st.elements[c];
+        if (!part.leaf() && level < kSourceDepth) {
+            for (int k = part.firstChild; k < part.firstChild + 4; ++k) {
+                stack[top] = k, depth[top++] = level + 1;
+            }
+            continue;
+        }
+        const Vec3 d = part.centroid - leaf.centroid;
+        const double r2 = d.squaredNorm();
+        const double w = std::max(0.0, d.dot(leaf.normal)) * std::max(0.0, -d.dot(part.normal)) *
+                         part.area / (r2 * r2);
+        t += w * value(c);
+        wsum += w;
+    }
+    return wsum > 0 ? Rgb(fLeaf / wsum * t) : Rgb(fLeaf * value(l.source));
+}
+
+// What the patch links along leaf li's chain (its own and its ancestors')
+// whose source take(source) accepts bring for the source values value(e):
+// `hierarchical` with the links' form factors, `exact` at the leaf's
+// resolution, exactOf(link, f) with f the leaf's own mean form factor (the
+// link's where the kernel hardly varies across the receiver, else
+// leafFactor(leaf, source)). Visibility included. Returns the leaf's root
+// patch. Cluster links are left to the caller.
+template <class Value, class Take, class LeafFactor, class ExactOf>
+int leafChainLight(const SolverState& st, int li, const Value& value, const Take& take,
+                   const LeafFactor& leafFactor, const ExactOf& exactOf, Rgb& hierarchical,
+                   Rgb& exact) {
+    const Element& leaf = st.elements[li];
+    for (const Link& l : st.links[li]) {
+        if (isCluster(l.source) || !take(l.source)) continue;
+        hierarchical += double(l.formFactor) * l.visibility * value(l.source);
+        exact += double(l.visibility) * exactOf(l, double(l.formFactor));
+    }
+    int root = li;
+    for (int a = leaf.parent; a >= 0; a = st.elements[a].parent) {
+        root = a;
+        for (const Link& l : st.links[a]) {
+            if (isCluster(l.source) || !take(l.source)) continue;
+            hierarchical += double(l.formFactor) * l.visibility * value(l.source);
+            // Where the kernel hardly varies across the ancestor its mean is
+            // the leaf's too: skip the evaluation.
+            const double f = l.receiverVariation < kSmoothKernelVariation
+                                 ? double(l.formFactor)
+                                 : leafFactor(leaf, st.elements[l.source]);
+            exact += double(l.visibility) * exactOf(l, f);
+        }
+    }
+    return root;
+}
+
+constexpr double kMinTransportScale = 0.5, kMaxTransportScale = 2.0;
+
+// Below this ratio of radius to distance the incremental correction takes a
+// leaf's mean form factor from its centre (see correctTransportForEmission).
+constexpr double kNearLeafRatio = 0.15;
+constexpr int kCorrectionSourceDepth = 2;
+
+}  // namespace
+
 void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
-    // What link l brings to `leaf` with the leaf's own mean form factor
-    // fLeaf, visibility left out. A coarse source's mean radiosity is right
-    // on average but not for every receiver: the point kernel from the leaf
-    // weights the source's parts unequally, and in a room the two correlate
-    // (the bright middle of a floor sees more of the ceiling than its dim
-    // edges), so the plain mean loses energy link by link (4% of the
-    // indirect light of an empty Cornell box). Where the kernel varies
-    // across a source with children, its descendants down to kSourceDepth
-    // levels (or leaves) weight their radiosities by the point kernel
-    // cos cos A / r^2 from the leaf's centre, normalised to fLeaf. Uniform
-    // radiosity is left as it is (a closed room still gives E / (1 - rho)).
-    auto exactFrom = [&](const Element& leaf, const Link& l, double fLeaf) -> Rgb {
-        const Element& src = st.elements[l.source];
-        if (src.leaf() || l.sourceVariation < kSmoothKernelVariation) {
-            return fLeaf * src.radiosity;
-        }
-        Rgb t = Rgb::Zero();
-        double wsum = 0;
-        int stack[4 * kSourceDepth], depth[4 * kSourceDepth], top = 0;
-        for (int c = src.firstChild; c < src.firstChild + 4; ++c) stack[top] = c, depth[top++] = 1;
-        while (top > 0) {
-            --top;
-            const int c = stack[top], level = depth[top];
-            const Element& part = st.elements[c];
-            if (!part.leaf() && level < kSourceDepth) {
-                for (int k = part.firstChild; k < part.firstChild + 4; ++k) {
-                    stack[top] = k, depth[top++] = level + 1;
-                }
-                continue;
-            }
-            const Vec3 d = part.centroid - leaf.centroid;
-            const double r2 = d.squaredNorm();
-            const double w = std::max(0.0, d.dot(leaf.normal)) *
-                             std::max(0.0, -d.dot(part.normal)) * part.area / (r2 * r2);
-            t += w * part.radiosity;
-            wsum += w;
-        }
-        return wsum > 0 ? Rgb(fLeaf / wsum * t) : Rgb(fLeaf * src.radiosity);
-    };
+    auto radiosity = [&](int e) -> const Rgb& { return st.elements[e].radiosity; };
+    auto every = [](int) { return true; };
     chunkedFor(st, arena, n, 64, [&](const tbb::blocked_range<int>& range) {
         for (int li = range.begin(); li < range.end(); ++li) {
             Element& leaf = st.elements[li];
             if (!leaf.leaf()) continue;
             Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
-            const double leafRadius = nodeRadius(st, li);
-            // How far off a part of a cluster may be taken, per part: a
-            // small fraction of what the leaf received last.
-            const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
-            // A cluster's light at the leaf's own point and normal: a
-            // receiving cluster gives all its patches the same irradiance,
-            // whichever way they face, and a source cluster's projected-area
-            // model is only right from afar.
-            auto fromCluster = [&](const Link& l) {
-                const Rgb t = double(l.formFactor) * l.visibility * nodeRadiosity(st, l.source);
-                hierarchical += t;
-                exact +=
-                    double(l.visibility) * clusterLightAt(st, leaf, leafRadius, budget, l.source);
+            auto exactOf = [&](const Link& l, double f) {
+                return exactFrom(st, leaf, l, f, radiosity, false);
             };
-            for (const Link& l : st.links[li]) {
-                if (isCluster(l.source)) {
-                    fromCluster(l);
-                    continue;
-                }
-                const Rgb t = double(l.formFactor) * l.visibility * st.elements[l.source].radiosity;
-                hierarchical += t;
-                exact += double(l.visibility) * exactFrom(leaf, l, double(l.formFactor));
-            }
-            int root = li;
-            for (int a = leaf.parent; a >= 0; a = st.elements[a].parent) {
-                root = a;
-                for (const Link& l : st.links[a]) {
-                    if (isCluster(l.source)) {
-                        fromCluster(l);
-                        continue;
-                    }
-                    const Element& src = st.elements[l.source];
-                    const Rgb b = double(l.visibility) * src.radiosity;
-                    hierarchical += double(l.formFactor) * b;
-                    // Where the kernel hardly varies across the ancestor
-                    // its mean is the leaf's too: skip the evaluation.
-                    const double f = l.receiverVariation < kSmoothKernelVariation
-                                         ? double(l.formFactor)
-                                         : meanFormFactor(leaf, src);
-                    exact += double(l.visibility) * exactFrom(leaf, l, f);
-                }
-            }
+            const int root = leafChainLight(st, li, radiosity, every, meanFormFactor, exactOf,
+                                            hierarchical, exact);
             if (!st.rootCluster.empty()) {
+                // A cluster's light at the leaf's own point and normal: a
+                // receiving cluster gives all its patches the same
+                // irradiance, whichever way they face, and a source
+                // cluster's projected-area model is only right from afar.
+                const double leafRadius = nodeRadius(st, li);
+                // How far off a part of a cluster may be taken, per part: a
+                // small fraction of what the leaf received last.
+                const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
+                auto fromCluster = [&](const Link& l) {
+                    hierarchical +=
+                        double(l.formFactor) * l.visibility * nodeRadiosity(st, l.source);
+                    exact += double(l.visibility) *
+                             clusterLightAt(st, leaf, leafRadius, budget, l.source);
+                };
+                for (int a = li; a >= 0; a = st.elements[a].parent) {
+                    for (const Link& l : st.links[a]) {
+                        if (isCluster(l.source)) fromCluster(l);
+                    }
+                }
                 for (int c = st.rootCluster[root]; c >= 0; c = st.clusters[c].parent) {
                     for (const Link& l : st.clusterLinks[c]) fromCluster(l);
                 }
             }
             for (int c = 0; c < 3; ++c) {
                 const double scale = hierarchical[c] > 1e-300 ? exact[c] / hierarchical[c] : 1.0;
-                leaf.transportScale[c] = std::clamp(scale, 0.5, 2.0);
+                leaf.transportScale[c] = std::clamp(scale, kMinTransportScale, kMaxTransportScale);
             }
         }
+    });
+    // The emission the incremental correction starts from.
+    st.baseEmission.resize(n);
+    for (int e = 0; e < n; ++e) st.baseEmission[e] = st.elements[e].emission.cast<float>();
+    st.emissionChangedFaces.assign(st.scene.numFaces(), 0);
+    st.transportAdd.clear();
+}
+
+void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
+    const int known = static_cast<int>(st.baseEmission.size());
+    if (known == 0) return;  // never normalized
+    // The element, or its nearest ancestor, as it was at the normalization
+    // (an element added since lies inside one that was a leaf then).
+    auto atBase = [&](int e) {
+        while (e >= known) e = st.elements[e].parent;
+        return e;
+    };
+    const int n = static_cast<int>(st.elements.size());
+    st.transportAdd.assign(n, Eigen::Array3f::Zero());
+    // The change of emission on the changed faces (the leaves' own, the
+    // interior nodes' area mean), and how it lies over each element: none
+    // anywhere (most of a face with a small light on it: its links bring
+    // nothing new), the same all over, or varying.
+    std::vector<Rgb> delta;
+    auto change = [&](int e) -> const Rgb& { return delta[e]; };
+    enum : std::uint8_t { kNoChange = 0, kUniformChange = 1, kVaryingChange = 2 };
+    std::vector<std::uint8_t> kind(n, kNoChange);
+    auto classify = [&](auto& self, int e) -> void {
+        const Element& el = st.elements[e];
+        if (el.leaf()) {
+            delta[e] = el.emission - st.baseEmission[atBase(e)].cast<double>();
+            kind[e] = (delta[e] != 0).any() ? kUniformChange : kNoChange;
+            return;
+        }
+        Rgb mean = Rgb::Zero();
+        for (int c = el.firstChild; c < el.firstChild + 4; ++c) {
+            self(self, c);
+            mean += st.elements[c].area / el.area * delta[c];
+        }
+        delta[e] = mean;
+        bool same = true;
+        for (int c = el.firstChild; c < el.firstChild + 4; ++c) {
+            same = same && kind[c] != kVaryingChange && (delta[c] == delta[el.firstChild]).all();
+        }
+        kind[e] = !same ? kVaryingChange : (mean != 0).any() ? kUniformChange : kNoChange;
+    };
+    delta.assign(n, Rgb::Zero());
+    for (int f = 0; f < st.scene.numFaces(); ++f) {
+        if (!st.emissionChangedFaces[f]) continue;
+        for (int r = st.faceFirstRoot[f]; r < st.faceFirstRoot[f] + st.faceNumRoots[f]; ++r) {
+            classify(classify, r);
+        }
+    }
+    auto take = [&](int e) { return kind[e] != kNoChange; };
+    // For a varying change, the parts exactFrom weighs (descendants down to
+    // kSourceDepth levels, or leaves) side by side, and their area moments:
+    // the area, sum A dE and per channel sum A dE (c - centroid). From afar
+    // the kernel's weights are linear across the source, and the moments
+    // give exactFrom's weighted mean in O(1); nearer, the parts do.
+    struct Part {
+        Vec3 centroid, normal;
+        double area;
+        Rgb change;
+    };
+    struct Moments {
+        double area = 0;
+        Rgb first = Rgb::Zero();
+        Eigen::Matrix3d second = Eigen::Matrix3d::Zero();  // column c: channel c
+        int firstPart = 0, endPart = 0;
+    };
+    std::vector<int> momentOf(n, -1);
+    std::vector<Moments> moments;
+    std::vector<Part> parts;
+    for (int e = 0; e < n; ++e) {
+        if (kind[e] != kVaryingChange) continue;
+        const Element& src = st.elements[e];
+        momentOf[e] = static_cast<int>(moments.size());
+        Moments m;
+        m.firstPart = static_cast<int>(parts.size());
+        auto add = [&](auto& self, int c, int level) -> void {
+            const Element& part = st.elements[c];
+            if (!part.leaf() && level < kCorrectionSourceDepth) {
+                for (int k = part.firstChild; k < part.firstChild + 4; ++k) {
+                    self(self, k, level + 1);
+                }
+                return;
+            }
+            const Rgb d = change(c);
+            parts.push_back({part.centroid, part.normal, part.area, d});
+            m.area += part.area;
+            m.first += part.area * d;
+            for (int k = 0; k < 3; ++k) {
+                m.second.col(k) += part.area * d[k] * (part.centroid - src.centroid);
+            }
+        };
+        for (int c = src.firstChild; c < src.firstChild + 4; ++c) add(add, c, 1);
+        m.endPart = static_cast<int>(parts.size());
+        moments.push_back(m);
+    }
+    arena.execute([&] {
+        tbb::parallel_for(tbb::blocked_range<int>(0, n, 64), [&](const tbb::blocked_range<int>& r) {
+            for (int li = r.begin(); li < r.end(); ++li) {
+                Element& leaf = st.elements[li];
+                if (!leaf.leaf()) continue;
+                Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
+                const double leafRadius = nodeRadius(st, li);
+                // The leaf's mean form factor, from its centre when it is
+                // small for the distance (the kernel's curvature across it
+                // is then under about 2%), by the point kernel when the
+                // source is small too.
+                auto leafFactor = [&](const Element& at, const Element& src) {
+                    const Vec3 d = src.centroid - at.centroid;
+                    const double dist = d.norm();
+                    if (leafRadius >= kNearLeafRatio * dist) return meanFormFactor(at, src);
+                    const double srcRadius = std::sqrt(src.area / M_PI);
+                    if (srcRadius >= kNearLeafRatio * dist) {
+                        return pointToPolygonFormFactor(at.centroid, at.normal, src.corners,
+                                                        src.numCorners, src.normal);
+                    }
+                    const double cosR = at.normal.dot(d), cosS = -src.normal.dot(d);
+                    if (cosR <= 0 || cosS <= 0) return 0.0;
+                    const double d2 = dist * dist;
+                    return cosR * cosS * src.area / (M_PI * d2 * d2);
+                };
+                auto exactOf = [&](const Link& l, double f) -> Rgb {
+                    const int src = l.source;
+                    if (kind[src] == kUniformChange) return f * change(src);
+                    const Element& s = st.elements[src];
+                    if (momentOf[src] >= 0 && l.sourceVariation >= kSmoothKernelVariation) {
+                        // exactFrom's weights cos cos A / r^4 to first order
+                        // about the source's centroid, where the source is
+                        // small for its distance and height over the leaf.
+                        const Vec3 d = s.centroid - leaf.centroid;
+                        const double r2 = d.squaredNorm(), height = d.dot(leaf.normal);
+                        const double radius = std::sqrt(s.area / M_PI);
+                        if (radius < kNearLeafRatio * std::sqrt(r2) && height > 3 * radius) {
+                            const Moments& m = moments[momentOf[src]];
+                            const Vec3 g = leaf.normal / height - 4.0 * d / r2;
+                            Rgb mean;
+                            for (int c = 0; c < 3; ++c) {
+                                mean[c] = (m.first[c] + g.dot(m.second.col(c))) / m.area;
+                            }
+                            return f * mean;
+                        }
+                    }
+                    if (momentOf[src] < 0 || l.sourceVariation < kSmoothKernelVariation) {
+                        return f * change(src);
+                    }
+                    // exactFrom over the parts.
+                    const Moments& m = moments[momentOf[src]];
+                    Rgb t = Rgb::Zero();
+                    double wsum = 0;
+                    for (int p = m.firstPart; p < m.endPart; ++p) {
+                        const Vec3 d = parts[p].centroid - leaf.centroid;
+                        const double r2 = d.squaredNorm();
+                        const double w = std::max(0.0, d.dot(leaf.normal)) *
+                                         std::max(0.0, -d.dot(parts[p].normal)) * parts[p].area /
+                                         (r2 * r2);
+                        t += w * parts[p].change;
+                        wsum += w;
+                    }
+                    return wsum > 0 ? Rgb(f / wsum * t) : Rgb(f * change(src));
+                };
+                leafChainLight(st, li, change, take, leafFactor, exactOf, hierarchical, exact);
+                Eigen::Array3f add = Eigen::Array3f::Zero();
+                for (int c = 0; c < 3; ++c) {
+                    add[c] = float(exact[c] - leaf.transportScale[c] * hierarchical[c]);
+                }
+                st.transportAdd[li] = add;
+            }
+        });
     });
 }
 

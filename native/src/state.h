@@ -150,6 +150,12 @@ struct SolverState {
     bool refineLimited = false;
     std::vector<int> refineCandidates;
     std::vector<std::uint8_t> candidateElement, candidateCluster;
+    // The emission normalizeTransport() saw, per element then (elements
+    // added since look up their ancestor), per face whether it changed
+    // since, and per element the additive correction for that change
+    // (correctTransportForEmission; empty: none).
+    std::vector<Eigen::Array3f> baseEmission, transportAdd;
+    std::vector<std::uint8_t> emissionChangedFaces;
     // When set, refinement records the old link lists it replaces here.
     ArJournal* journal = nullptr;
     // When set, long parallel loops call it on the calling thread between
@@ -203,6 +209,15 @@ void endLimitedRefinement(SolverState& s);
 // stay O(links). A closed room then gives B = E / (1 - rho) at every leaf.
 // Called once refinement has stopped, and again after convergence.
 void normalizeTransport(SolverState& s, tbb::task_arena& arena);
+
+// refine.cpp: the correction above for the emission changed since it ran
+// (light updates), without a full evaluation and linear in the change: each
+// leaf gets transportAdd = X(dE) - s H(dE), the light that the links from
+// the faces whose emission changed bring for the change dE at leaf
+// resolution (X) beyond the leaf's scale s times their hierarchical share
+// (H). A leaf then gathers s h + transportAdd. The bounced part of the
+// change keeps s. Call it after the emission changed, before the sweeps.
+void correctTransportForEmission(SolverState& s, tbb::task_arena& arena);
 
 // gather.cpp: one Jacobi sweep, gather along all links then push-pull
 // (Hanrahan et al. 1991, §3). Returns the largest radiosity change relative

@@ -64,7 +64,8 @@ def box(request):
 
 
 # Bounds: the issue's targets (AR within 2%, FE within 5%). Measured at bf_epsilon 3e-3:
-# AR 1.6% (back quad) and 1.1% (side pentagon), FE 2.4% and 4.1%.
+# AR 1.1% (back quad) and 0.74% (side pentagon), FE 1.5% and 2.0%; before the updates' own
+# transport correction (correctTransportForEmission) 1.6%, 1.1%, 2.4% and 4.1%.
 @pytest.mark.parametrize("method, bound", [("ar", 0.02), ("fe", 0.05)])
 def test_update_matches_naive(box, method, bound):
     scene, wall, polygon, naive = box
@@ -97,8 +98,10 @@ def test_add_then_remove_returns_to_base(method):
 
 
 def test_superposition_two_lights():
-    # FE changes no mesh, so it is linear in the lights: two lights added one by one give
-    # B(L1) + B(L2) - B(base) to the sweeps' tolerance.
+    # FE changes no mesh and the updates' transport correction is linear in the change of
+    # emission, so FE is linear in the lights: two lights added one by one give
+    # B(L1) + B(L2) - B(base) to the sweeps' tolerance (measured 1.4e-4; 2.9e-3 when the
+    # correction was a rescaling by the new total, not linear).
     scene, face = cornell()
     base = solved(scene)
     single = []
@@ -113,7 +116,7 @@ def test_superposition_two_lights():
     expected = single[0] + single[1] - base.face_radiosity()
     err = face_error(one_by_one.face_radiosity(), expected, areas)
     print("FE one by one vs the sum of single lights", err)
-    assert err < 1e-3
+    assert err < 5e-4
 
 
 def test_two_lights_one_by_one_match_naive_with_both():
@@ -127,11 +130,9 @@ def test_two_lights_one_by_one_match_naive_with_both():
     areas = face_areas(both, scene)
     err = face_error(one_by_one.face_radiosity(), both.face_radiosity(), areas)
     print("two AR lights vs naive with both", err)
-    # Measured 2.5% (AR's transport correction is the base lighting's; see README). It was
-    # 2.1% before AR's links could move onto the receivers' existing children, which took the
-    # point error against a fine naive reference (bf_epsilon 3e-4) from 6.4% to 4.8% while
-    # the face means went from 2.9% to 3.3% (the stale correction scales those links twice).
-    assert err < 0.03
+    # Measured 1.3% with the updates' transport correction (correctTransportForEmission);
+    # 2.5% without it, when the leaves kept the base lighting's scales.
+    assert err < 0.02
 
 
 def test_change_emission_is_linear():
@@ -439,11 +440,10 @@ def test_edit_lights_mixed_edits_and_ar():
                       method="naive")
     err = face_error(s.face_radiosity(), naive.face_radiosity(), face_areas(naive, scene))
     print("mixed AR batch vs naive", err)
-    # Measured 4.5% (3.6% before AR's links could move onto existing children: see
-    # test_two_lights_one_by_one_match_naive_with_both; by FE: 5.5%). A whole emitting floor
-    # changes the light's distribution most, where AR's transport correction, the base
-    # lighting's, is stalest.
-    assert err < 0.05
+    # Measured 2.6% with the updates' transport correction; 4.5% without it (a whole
+    # emitting floor changes the light's distribution most, where the base lighting's
+    # correction was stalest).
+    assert err < 0.035
     s.edit_lights(remove=ids + [a], method="fe")
     assert s.lights() == []
 
