@@ -793,6 +793,10 @@ constexpr double kMinTransportScale = 0.5, kMaxTransportScale = 2.0;
 // Below this ratio of radius to distance the incremental correction takes a
 // leaf's mean form factor from its centre (see correctTransportForEmission).
 constexpr double kNearLeafRatio = 0.15;
+// How many levels below a varying source the incremental correction weighs
+// its parts. On the paper's steps (bench_dynamic) 3 levels, as the full
+// correction, gave AR 1.74% and FE 2.02% against naive on step 1, 2 levels
+// 1.76% and 2.07% in about two thirds of the time.
 constexpr int kCorrectionSourceDepth = 2;
 
 }  // namespace
@@ -894,8 +898,9 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
         }
     }
     auto take = [&](int e) { return kind[e] != kNoChange; };
-    // For a varying change, the parts exactFrom weighs (descendants down to
-    // kSourceDepth levels, or leaves) side by side, and their area moments:
+    // For a varying change, its parts as exactFrom weighs them (descendants
+    // down to kCorrectionSourceDepth levels, or leaves) side by side, and
+    // their area moments:
     // the area, sum A dE and per channel sum A dE (c - centroid). From afar
     // the kernel's weights are linear across the source, and the moments
     // give exactFrom's weighted mean in O(1); nearer, the parts do.
