@@ -790,6 +790,10 @@ int leafChainLight(const SolverState& st, int li, const Value& value, const Take
 
 constexpr double kMinTransportScale = 0.5, kMaxTransportScale = 2.0;
 
+// A leaf's form factors may sum past 1 by this much (quadrature) before the
+// correction takes it for a surface counted twice.
+constexpr double kMaxClosure = 1.25;
+
 // Below this ratio of radius to distance the incremental correction takes a
 // leaf's mean form factor from its centre (see correctTransportForEmission).
 constexpr double kNearLeafRatio = 0.15;
@@ -810,7 +814,12 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             Element& leaf = st.elements[li];
             if (!leaf.leaf()) continue;
             Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
+            // The leaf's form factors summed over its chain (cluster links
+            // by their own): at most 1 for a leaf that sees each surface
+            // once.
+            double closure = 0;
             auto exactOf = [&](const Link& l, double f) {
+                closure += double(l.visibility) * f;
                 return exactFrom(st, leaf, l, f, radiosity, false);
             };
             const int root = leafChainLight(st, li, radiosity, every, meanFormFactor, exactOf,
@@ -825,10 +834,17 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                 // small fraction of what the leaf received last.
                 const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
                 auto fromCluster = [&](const Link& l) {
-                    hierarchical +=
-                        double(l.formFactor) * l.visibility * nodeRadiosity(st, l.source);
-                    exact += double(l.visibility) *
-                             clusterLightAt(st, leaf, leafRadius, budget, l.source);
+                    const Rgb b = nodeRadiosity(st, l.source);
+                    hierarchical += double(l.formFactor) * l.visibility * b;
+                    const Rgb light = double(l.visibility) *
+                                      clusterLightAt(st, leaf, leafRadius, budget, l.source);
+                    exact += light;
+                    // Its form factor at the leaf, as the light says (the
+                    // link's own, the projected-area model's, may be well
+                    // above it).
+                    int c = 0;
+                    b.maxCoeff(&c);
+                    closure += b[c] > 0 ? light[c] / b[c] : double(l.visibility) * l.formFactor;
                 };
                 for (int a = li; a >= 0; a = st.elements[a].parent) {
                     for (const Link& l : st.links[a]) {
@@ -839,6 +855,10 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                     for (const Link& l : st.clusterLinks[c]) fromCluster(l);
                 }
             }
+            // More than the whole hemisphere: a shadow the coarse links'
+            // rays missed (an ancestor's link to a floor that a block right
+            // under this leaf hides) counts a surface twice. Scale it back.
+            if (closure > kMaxClosure) exact /= closure;
             for (int c = 0; c < 3; ++c) {
                 const double scale = hierarchical[c] > 1e-300 ? exact[c] / hierarchical[c] : 1.0;
                 leaf.transportScale[c] = std::clamp(scale, kMinTransportScale, kMaxTransportScale);

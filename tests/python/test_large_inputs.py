@@ -437,13 +437,15 @@ def test_hidden_faces_stay_dark(furnished, room, clustering):
     assert worst < 0.02
 
 
-@pytest.mark.parametrize("clustering", [False, pytest.param(True, marks=pytest.mark.xfail(
-    strict=True, reason="clustered: a block's top 5 mm under a slab gets B 27% above "
-    "E / (1 - rho) in the furnace (unclustered 7%)"))])
+@pytest.mark.parametrize("clustering", [False, True])
 def test_nearly_touching_faces_in_furnace(clustering):
     # The unit furnace room with a slab and, 5 mm below it, a block ("a table leg") split
-    # 4 x 4 a side. Measured B / (E / (1 - rho)): unclustered [0.954, 1.072], clustered
-    # [0.969, 1.271], the block's top both times (5 cm below: 0.992 and 1.055).
+    # 4 x 4 a side. Measured B / (E / (1 - rho)): unclustered [0.945, 1.011], clustered
+    # [0.968, 1.029]. Before the transport correction capped a leaf's form factors at the
+    # hemisphere (normalizeTransport's closure), the slab's underside over the block took both
+    # the block's top through its own links and the floor under the block through its root's
+    # (whose few rays missed the block): 1.79 of form factor, and the block's top got B 27%
+    # above (clustered; 7% unclustered).
     scene = _hirad.Scene()
     builders.add_arrays(scene, builders.box_mesh((0, 0, 0), (1, 1, 1), 4, inward=True), RHO, E)
     builders.add_arrays(scene, builders.box_mesh((0.2, 0.5, 0.2), (0.8, 0.54, 0.8)), RHO, E)
@@ -453,7 +455,7 @@ def test_nearly_touching_faces_in_furnace(clustering):
     b = solver.face_radiosity() / (E / (1 - RHO))
     print(f"\nnearly touching, clustering={clustering}: B / expected [{b.min():.4f}, "
           f"{b.max():.4f}]")
-    np.testing.assert_allclose(b, 1.0, atol=0.1)
+    np.testing.assert_allclose(b, 1.0, atol=0.06)
 
 
 def coincident_room(gap=0.0):
