@@ -19,6 +19,12 @@ void collectLeaves(const SolverState& s, int e, std::vector<int>& out) {
     for (int c = el.firstChild; c < el.firstChild + 4; ++c) collectLeaves(s, c, out);
 }
 
+// Sweep extrapolation (incrementalSolve): at most this many per solve, when
+// two successive change ratios agree to this fraction, and below this ratio.
+constexpr int kMaxExtrapolations = 3;
+constexpr double kStableRatio = 0.1;
+constexpr double kMaxExtrapolatedRatio = 0.9;
+
 double gatherChange(SolverState& s, tbb::task_arena& arena) {
     ++s.stats.sweeps;
     return gatherSweep(s, arena);
@@ -206,10 +212,53 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     s.refineSource.clear();
     s.clusterRefineSource.clear();
     constexpr int kMaxSweeps = 5000;
+    // Jacobi sweeps. Their change shrinks geometrically, alternating between
+    // two ratios (light going back and forth between facing walls: the
+    // eigenvalues of rho F come in +- pairs), so over two sweeps it shrinks by
+    // one ratio. Once two successive two-sweep ratios agree, the rest of the
+    // geometric series along the last two sweeps' step is added at once
+    // (Aitken's extrapolation). Sweeps go on until the change is under the
+    // tolerance, so the fixed point is the same.
     auto converge = [&] {
-        double change = gatherChange(s, arena);
-        for (int k = 0; k < kMaxSweeps && change >= s.settings.tolerance; ++k) {
+        std::vector<Rgb> older, old;  // radiosities two sweeps and one sweep back
+        std::vector<Rgb> olderClusters, oldClusters;
+        auto snapshot = [&](std::vector<Rgb>& b, std::vector<Rgb>& bc) {
+            b.resize(s.elements.size());
+            bc.resize(s.clusters.size());
+            for (size_t e = 0; e < s.elements.size(); ++e) b[e] = s.elements[e].radiosity;
+            for (size_t c = 0; c < s.clusters.size(); ++c) bc[c] = s.clusters[c].radiosity;
+        };
+        double changes[3] = {0, 0, 0};  // this sweep's, the previous, the one before
+        double ratio = 0;               // the last two-sweep ratio
+        int sweeps = 0, extrapolations = 0;
+        double change = s.settings.tolerance;
+        while (sweeps < kMaxSweeps && change >= s.settings.tolerance) {
+            std::swap(older, old);
+            std::swap(olderClusters, oldClusters);
+            snapshot(old, oldClusters);
             change = gatherChange(s, arena);
+            ++sweeps;
+            changes[2] = changes[1], changes[1] = changes[0], changes[0] = change;
+            if (change < s.settings.tolerance || sweeps < 3 || !(changes[2] > 0)) continue;
+            const double r = changes[0] / changes[2];
+            if (extrapolations < kMaxExtrapolations && ratio > 0 &&
+                std::abs(r - ratio) < kStableRatio * r && r < kMaxExtrapolatedRatio) {
+                const double w = r / (1 - r);
+                for (size_t e = 0; e < s.elements.size(); ++e) {
+                    Element& el = s.elements[e];
+                    el.radiosity += w * (el.radiosity - older[e]);
+                }
+                for (size_t c = 0; c < s.clusters.size(); ++c) {
+                    Cluster& cl = s.clusters[c];
+                    cl.radiosity += w * (cl.radiosity - olderClusters[c]);
+                }
+                ++extrapolations;
+                ratio = 0;
+                changes[0] = changes[1] = changes[2] = 0;  // fresh ratios before the next
+                sweeps = 0;
+                continue;
+            }
+            ratio = r;
         }
         return change;
     };

@@ -470,3 +470,20 @@ def test_edit_lights_is_all_or_nothing():
             s.edit_lights(method="fe", **kwargs)
         np.testing.assert_array_equal(s.face_radiosity(), before)
         assert len(s.lights()) == len(lights)
+
+
+@pytest.mark.parametrize("method", ["ar", "fe"])
+def test_update_stops_at_the_fixed_point(method):
+    # The incremental sweeps extrapolate the rest of their geometric series and stop once a
+    # sweep changes B by less than the tolerance (1e-4 of the largest B). Setting the same
+    # emission again sweeps from the state they stopped at: a premature stop, or a stop on an
+    # extrapolated state, would move B here. Measured 8.4e-5 (AR) and 7.3e-5 (FE); with plain
+    # sweeps (no extrapolation) 1.2e-4 and 1.2e-4.
+    scene, face = cornell()
+    s = solved(scene)
+    light = s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method=method)
+    stopped = s.face_radiosity()
+    s.set_light_emission(light, LIGHT, method="fe")
+    err = face_error(s.face_radiosity(), stopped, face_areas(s, scene))
+    print(method, "B moved by", err)
+    assert err < 2e-4
