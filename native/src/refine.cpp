@@ -654,29 +654,35 @@ constexpr double kLeafFarRatio = 0.3;
 // is under this fraction of the leaf's irradiance.
 constexpr double kClusterPartError = 1e-4;
 
+namespace {
+
 // The light (per unit radiosity times radiosity: irradiance in radiance
 // units) that node `node` sends to the leaf's centroid, facing along the
-// leaf's normal, visibility left out. A cluster far enough away sends from
-// its centroid by its projected area; a nearer one sums its children's; a
-// patch sends by its mean form factor over the leaf.
+// leaf's normal, visibility left out, for the node values value(node)
+// (radiosity, or a change of emission; a cluster's is the area mean of its
+// children's). A cluster far enough away sends from its centroid by its
+// projected area; a nearer one sums its children's, but for those that
+// active(node) says send nothing; a patch sends by its mean form factor over
+// the leaf.
+template <class Value, class Active>
 Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius, double budget,
-                   int node) {
+                   int node, const Value& value, const Active& active) {
     if (!isCluster(node)) {
         const Element& e = st.elements[node];
         // From afar the kernel hardly varies over the leaf: its centre will
         // do; farther still, over the patch too: the point kernel.
         const Vec3 d = e.centroid - leaf.centroid;
         const double dist = d.norm();
-        if (leafRadius >= kLeafFarRatio * dist) return meanFormFactor(leaf, e) * e.radiosity;
+        if (leafRadius >= kLeafFarRatio * dist) return meanFormFactor(leaf, e) * value(node);
         if (nodeRadius(st, node) >= kFarRadiusRatio * dist) {
             return pointToPolygonFormFactor(leaf.centroid, leaf.normal, e.corners, e.numCorners,
                                             e.normal) *
-                   e.radiosity;
+                   value(node);
         }
         const double cosR = leaf.normal.dot(d), cosS = -e.normal.dot(d);
         if (cosR <= 0 || cosS <= 0) return Rgb::Zero();
         const double d2 = dist * dist;
-        return cosR * cosS * e.area / (M_PI * d2 * d2) * e.radiosity;
+        return cosR * cosS * e.area / (M_PI * d2 * d2) * value(node);
     }
     const Cluster& c = st.clusters[~node];
     const Vec3 d = c.centroid - leaf.centroid;
@@ -689,7 +695,7 @@ Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius
         const Vec3 w = d / dist;
         const double cosR = leaf.normal.dot(w);
         const Rgb model =
-            cosR > 0 ? Rgb(projectedArea(st, node, -w) * cosR / (M_PI * dist * dist) * c.radiosity)
+            cosR > 0 ? Rgb(projectedArea(st, node, -w) * cosR / (M_PI * dist * dist) * value(node))
                      : Rgb(Rgb::Zero());
         if (ratio < far) return model;
         // Nearer, the model's error grows as ratio^2 (the kernel's curvature
@@ -697,16 +703,21 @@ Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius
         // that is a small part of what the leaf receives, unless the
         // cluster reaches across the leaf's horizon.
         const bool straddles = std::abs(d.dot(leaf.normal)) < c.radius;
-        if (!straddles && model.maxCoeff() * (ratio * ratio + c.orientationUncertainty) < budget) {
+        if (!straddles &&
+            model.abs().maxCoeff() * (ratio * ratio + c.orientationUncertainty) < budget) {
             return model;
         }
     }
     Rgb sum = Rgb::Zero();
     for (int k = c.firstChild; k < c.firstChild + c.numChildren; ++k) {
-        sum += clusterLightAt(st, leaf, leafRadius, budget, st.clusterChildren[k]);
+        const int child = st.clusterChildren[k];
+        if (active(child))
+            sum += clusterLightAt(st, leaf, leafRadius, budget, child, value, active);
     }
     return sum;
 }
+
+}  // namespace
 
 namespace {
 
@@ -808,7 +819,9 @@ constexpr int kCorrectionSourceDepth = 2;
 void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
     auto radiosity = [&](int e) -> const Rgb& { return st.elements[e].radiosity; };
+    auto nodeValue = [&](int node) -> const Rgb& { return nodeRadiosity(st, node); };
     auto every = [](int) { return true; };
+    auto always = [](int) { return true; };
     chunkedFor(st, arena, n, 64, [&](const tbb::blocked_range<int>& range) {
         for (int li = range.begin(); li < range.end(); ++li) {
             Element& leaf = st.elements[li];
@@ -836,8 +849,9 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                 auto fromCluster = [&](const Link& l) {
                     const Rgb b = nodeRadiosity(st, l.source);
                     hierarchical += double(l.formFactor) * l.visibility * b;
-                    const Rgb light = double(l.visibility) *
-                                      clusterLightAt(st, leaf, leafRadius, budget, l.source);
+                    const Rgb light =
+                        double(l.visibility) *
+                        clusterLightAt(st, leaf, leafRadius, budget, l.source, nodeValue, always);
                     exact += light;
                     // Its form factor at the leaf, as the light says (the
                     // link's own, the projected-area model's, may be well
@@ -918,6 +932,29 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
         }
     }
     auto take = [&](int e) { return kind[e] != kNoChange; };
+    // The clusters' change: the area mean of their children's, and whether
+    // any part of them changed (children first: a cluster comes after its
+    // parent).
+    const int nc = static_cast<int>(st.clusters.size());
+    std::vector<Rgb> clusterDelta(nc, Rgb::Zero());
+    std::vector<std::uint8_t> clusterActive(nc, 0);
+    auto nodeDelta = [&](int node) -> const Rgb& {
+        return isCluster(node) ? clusterDelta[~node] : delta[node];
+    };
+    auto nodeActive = [&](int node) {
+        return isCluster(node) ? clusterActive[~node] != 0 : kind[node] != kNoChange;
+    };
+    for (int c = nc - 1; c >= 0; --c) {
+        const Cluster& cl = st.clusters[c];
+        Rgb sum = Rgb::Zero();
+        for (int k = cl.firstChild; k < cl.firstChild + cl.numChildren; ++k) {
+            const int child = st.clusterChildren[k];
+            if (!nodeActive(child)) continue;
+            clusterActive[c] = 1;
+            sum += nodeArea(st, child) * nodeDelta(child);
+        }
+        clusterDelta[c] = cl.area > 0 ? Rgb(sum / cl.area) : Rgb::Zero();
+    }
     // For a varying change, its parts as exactFrom weighs them (descendants
     // down to kCorrectionSourceDepth levels, or leaves) side by side, and
     // their area moments:
@@ -1028,7 +1065,28 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                     }
                     return wsum > 0 ? Rgb(f / wsum * t) : Rgb(f * change(src));
                 };
-                leafChainLight(st, li, change, take, leafFactor, exactOf, hierarchical, exact);
+                const int root =
+                    leafChainLight(st, li, change, take, leafFactor, exactOf, hierarchical, exact);
+                if (nc > 0) {
+                    // Cluster links from clusters holding a change, at the
+                    // leaf (as normalizeTransport evaluates them).
+                    const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
+                    auto fromCluster = [&](const Link& l) {
+                        if (!nodeActive(l.source)) return;
+                        hierarchical += double(l.formFactor) * l.visibility * nodeDelta(l.source);
+                        exact +=
+                            double(l.visibility) * clusterLightAt(st, leaf, leafRadius, budget,
+                                                                  l.source, nodeDelta, nodeActive);
+                    };
+                    for (int a = li; a >= 0; a = st.elements[a].parent) {
+                        for (const Link& l : st.links[a]) {
+                            if (isCluster(l.source)) fromCluster(l);
+                        }
+                    }
+                    for (int c = st.rootCluster[root]; c >= 0; c = st.clusters[c].parent) {
+                        for (const Link& l : st.clusterLinks[c]) fromCluster(l);
+                    }
+                }
                 Eigen::Array3f add = Eigen::Array3f::Zero();
                 for (int c = 0; c < 3; ++c) {
                     add[c] = float(exact[c] - leaf.transportScale[c] * hierarchical[c]);

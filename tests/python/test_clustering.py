@@ -54,7 +54,7 @@ def faces_under(solver, polygon):
 
 
 def test_clustered_closed_box():
-    # 1,536 faces, 1,527 clusters. Measured: B / (E / (1 - rho)) in [1.0018, 1.0053] per face
+    # 1,536 faces, 1,527 clusters. Measured: B / (E / (1 - rho)) in [1.0007, 1.0068] per face
     # (the unclustered solve: [0.9999, 1.0000], with 28x the links).
     e, rho = np.array([1.0, 2.0, 0.5]), 0.5
     scene = _hirad.Scene()
@@ -116,11 +116,11 @@ def split_box(tmp_path_factory):
     return scene, base, adds, naive
 
 
-# Measured on the 304-face box with both lights (15 lit faces): AR 2.4%, FE 3.5%; the same
-# box unclustered: 2.3% and 2.3% (test_dynamic.py, on the unsplit box, bounds 2% and 5%).
-# AR's refinement reaches the lit faces through the clusters above them; the transport
-# correction stays the base solution's.
-@pytest.mark.parametrize("method, bound", [("ar", 0.035), ("fe", 0.05)])
+# Measured on the 304-face box with both lights (15 lit faces): AR 1.3%, FE 1.9%. Before the
+# updates corrected the transport for their change of emission on cluster links too: 1.7% and
+# 3.3% (and 0.8% and 1.6% with a full re-normalization after each update, at 25x FE's cost).
+# AR's refinement reaches the lit faces through the clusters above them.
+@pytest.mark.parametrize("method, bound", [("ar", 0.02), ("fe", 0.035)])
 def test_clustered_update_matches_naive(split_box, method, bound):
     scene, _, adds, naive = split_box
     solver = builders.solve(scene, clustering=True, **SETTINGS)
