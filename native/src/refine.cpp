@@ -14,6 +14,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -770,21 +771,25 @@ Rgb exactFrom(const SolverState& st, const Element& leaf, const Link& l, double 
 // `hierarchical` with the links' form factors, `exact` at the leaf's
 // resolution, exactOf(link, f) with f the leaf's own mean form factor (the
 // link's where the kernel hardly varies across the receiver, else
-// leafFactor(leaf, source)). Visibility included. Returns the leaf's root
-// patch. Cluster links are left to the caller.
-template <class Value, class Take, class LeafFactor, class ExactOf>
+// leafFactor(leaf, source)). Visibility included. Link lists of the nodes
+// that visit(node) rejects are skipped. Returns the leaf's root patch.
+// Cluster links are left to the caller.
+template <class Value, class Take, class LeafFactor, class ExactOf, class Visit>
 int leafChainLight(const SolverState& st, int li, const Value& value, const Take& take,
-                   const LeafFactor& leafFactor, const ExactOf& exactOf, Rgb& hierarchical,
-                   Rgb& exact) {
+                   const LeafFactor& leafFactor, const ExactOf& exactOf, const Visit& visit,
+                   Rgb& hierarchical, Rgb& exact) {
     const Element& leaf = st.elements[li];
-    for (const Link& l : st.links[li]) {
-        if (isCluster(l.source) || !take(l.source)) continue;
-        hierarchical += double(l.formFactor) * l.visibility * value(l.source);
-        exact += double(l.visibility) * exactOf(l, double(l.formFactor));
+    if (visit(li)) {
+        for (const Link& l : st.links[li]) {
+            if (isCluster(l.source) || !take(l.source)) continue;
+            hierarchical += double(l.formFactor) * l.visibility * value(l.source);
+            exact += double(l.visibility) * exactOf(l, double(l.formFactor));
+        }
     }
     int root = li;
     for (int a = leaf.parent; a >= 0; a = st.elements[a].parent) {
         root = a;
+        if (!visit(a)) continue;
         for (const Link& l : st.links[a]) {
             if (isCluster(l.source) || !take(l.source)) continue;
             hierarchical += double(l.formFactor) * l.visibility * value(l.source);
@@ -836,7 +841,7 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                 return exactFrom(st, leaf, l, f, radiosity, false);
             };
             const int root = leafChainLight(st, li, radiosity, every, meanFormFactor, exactOf,
-                                            hierarchical, exact);
+                                            every, hierarchical, exact);
             if (!st.rootCluster.empty()) {
                 // A cluster's light at the leaf's own point and normal: a
                 // receiving cluster gives all its patches the same
@@ -955,6 +960,34 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
         }
         clusterDelta[c] = cl.area > 0 ? Rgb(sum / cl.area) : Rgb::Zero();
     }
+    // The receivers with a link from a changed source: a leaf reads only
+    // their lists along its chain (the top clusters' lists are on every
+    // leaf's chain). None at all: nothing to correct.
+    auto activeList = [&](const std::vector<Link>& ls) {
+        for (const Link& l : ls) {
+            if (nodeActive(l.source)) return true;
+        }
+        return false;
+    };
+    std::vector<std::uint8_t> visitElement(n, 0), clusterVisit(nc, 0);
+    std::atomic<bool> anyActive{false};
+    arena.execute([&] {
+        tbb::parallel_for(
+            tbb::blocked_range<int>(0, n + nc, 256), [&](const tbb::blocked_range<int>& r) {
+                for (int i = r.begin(); i < r.end(); ++i) {
+                    const bool a =
+                        i < n ? activeList(st.links[i]) : activeList(st.clusterLinks[i - n]);
+                    if (!a) continue;
+                    (i < n ? visitElement[i] : clusterVisit[i - n]) = 1;
+                    anyActive.store(true, std::memory_order_relaxed);
+                }
+            });
+    });
+    if (!anyActive.load()) {
+        st.transportAdd.clear();
+        return;
+    }
+    auto elementVisit = [&](int e) { return visitElement[e] != 0; };
     // For a varying change, its parts as exactFrom weighs them (descendants
     // down to kCorrectionSourceDepth levels, or leaves) side by side, and
     // their area moments:
@@ -1065,8 +1098,8 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                     }
                     return wsum > 0 ? Rgb(f / wsum * t) : Rgb(f * change(src));
                 };
-                const int root =
-                    leafChainLight(st, li, change, take, leafFactor, exactOf, hierarchical, exact);
+                const int root = leafChainLight(st, li, change, take, leafFactor, exactOf,
+                                                elementVisit, hierarchical, exact);
                 if (nc > 0) {
                     // Cluster links from clusters holding a change, at the
                     // leaf (as normalizeTransport evaluates them).
@@ -1079,11 +1112,13 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                                                                   l.source, nodeDelta, nodeActive);
                     };
                     for (int a = li; a >= 0; a = st.elements[a].parent) {
+                        if (!elementVisit(a)) continue;
                         for (const Link& l : st.links[a]) {
                             if (isCluster(l.source)) fromCluster(l);
                         }
                     }
                     for (int c = st.rootCluster[root]; c >= 0; c = st.clusters[c].parent) {
+                        if (!clusterVisit[c]) continue;
                         for (const Link& l : st.clusterLinks[c]) fromCluster(l);
                     }
                 }
