@@ -64,38 +64,80 @@ void Reconstruction::removeCorners(int leaf) {
     }
 }
 
+void Reconstruction::removeCornerAt(int leaf, const Vec3& p) {
+    auto it = corners_.find(key(p));
+    if (it == corners_.end()) return;
+    std::vector<int>& v = it->second;
+    v.erase(std::remove(v.begin(), v.end(), leaf), v.end());
+    if (v.empty()) corners_.erase(it);
+}
+
+int Reconstruction::takeSlot() {
+    if (freeSlots_.empty()) {
+        boundaries_.emplace_back();
+        return static_cast<int>(boundaries_.size()) - 1;
+    }
+    const int slot = freeSlots_.back();
+    freeSlots_.pop_back();
+    return slot;
+}
+
+void Reconstruction::freeSlot(int slot) {
+    boundaries_[slot] = Boundary{};
+    freeSlots_.push_back(slot);
+}
+
 void Reconstruction::update(tbb::task_arena& arena) {
     const int before = static_cast<int>(boundaryOf_.size());
     const int n = static_cast<int>(st_.elements.size());
-    boundaryOf_.resize(n, -1);
-    // The region that changed: the split leaves (their children cover the same).
+    // The region that changed: the split leaves (their children cover the
+    // same), the leaves folded away and the parents that are leaves again.
     Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-    auto grow = [&](const Element& el) {
-        for (int k = 0; k < el.numCorners; ++k) {
-            lo = lo.cwiseMin(el.corners[k]);
-            hi = hi.cwiseMax(el.corners[k]);
-        }
+    auto grow = [&](const Vec3& p) {
+        lo = lo.cwiseMin(p);
+        hi = hi.cwiseMax(p);
     };
-    for (int e = 0; e < before; ++e) {
+    // Leaves gone with their elements (mesh folding truncates the element
+    // array): their own corners are kept in their boundaries.
+    for (int e = n; e < before; ++e) {
+        if (boundaryOf_[e] < 0) continue;
+        const Boundary& b = boundaries_[boundaryOf_[e]];
+        for (size_t v = 0; v < b.position.size(); ++v) {
+            if (!b.isCorner[v]) continue;
+            removeCornerAt(e, b.position[v]);
+            grow(b.position[v]);
+        }
+        freeSlot(boundaryOf_[e]);
+    }
+    boundaryOf_.resize(n, -1);
+    const int kept = std::min(before, n);
+    for (int e = 0; e < kept; ++e) {
         if (boundaryOf_[e] < 0 || st_.elements[e].leaf()) continue;
         removeCorners(e);
-        grow(st_.elements[e]);
-        boundaryOf_[e] = -1;  // its slot in boundaries_ stays unused
+        for (int k = 0; k < st_.elements[e].numCorners; ++k) grow(st_.elements[e].corners[k]);
+        freeSlot(boundaryOf_[e]);
+        boundaryOf_[e] = -1;
     }
+    // New leaves: appended, or old elements that are leaves again.
     std::vector<int> rebuild;
-    for (int e = before; e < n; ++e) {
-        if (!st_.elements[e].leaf()) continue;
-        boundaryOf_[e] = static_cast<int>(boundaries_.size());
-        boundaries_.emplace_back();
+    std::vector<std::uint8_t> queued(n, 0);
+    for (int e = 0; e < n; ++e) {
+        const Element& el = st_.elements[e];
+        if (!el.leaf() || boundaryOf_[e] >= 0) continue;
+        boundaryOf_[e] = takeSlot();
         addCorners(e);
         rebuild.push_back(e);
+        queued[e] = 1;
+        if (e < kept) {
+            for (int k = 0; k < el.numCorners; ++k) grow(el.corners[k]);
+        }
     }
     if (lo.x() <= hi.x()) {
         const Vec3 pad = Vec3::Constant(4 * quantum_);
         lo -= pad;
         hi += pad;
-        for (int e = 0; e < before; ++e) {
-            if (boundaryOf_[e] < 0) continue;
+        for (int e = 0; e < kept; ++e) {
+            if (boundaryOf_[e] < 0 || queued[e]) continue;
             const Element& el = st_.elements[e];
             bool touches = true;
             Vec3 elo = el.corners[0], ehi = el.corners[0];
@@ -204,6 +246,9 @@ Reconstruction::Boundary Reconstruction::buildBoundary(int li) const {
     }
     b.first.assign(1, 0);
     for (int v = 0; v < m; ++v) {
+        // In id order: the sums do not depend on the order the corner lists
+        // were filled in (a fold puts parents back at their ends).
+        std::sort(who[v].begin(), who[v].end());
         b.leaves.insert(b.leaves.end(), who[v].begin(), who[v].end());
         b.first.push_back(static_cast<int>(b.leaves.size()));
     }

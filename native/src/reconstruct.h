@@ -36,16 +36,20 @@ class Reconstruction {
     // (the mesh must be unchanged since construction).
     void refreshValues(tbb::task_arena& arena);
 
-    // Brings the reconstruction up to date after elements were split (only
-    // appended, none removed since construction): the boundaries of the new
-    // leaves, and of the old leaves near the split ones (their T-vertices and
-    // averaging partners may have changed), are rebuilt; every value is
-    // refreshed. Equivalent to constructing anew, at a cost proportional to
-    // the changed region.
+    // Brings the reconstruction up to date after elements were split
+    // (appended) or folded (the element array truncated to what it was at an
+    // earlier update, the split elements leaves again), not both at once:
+    // the boundaries of the new leaves, and of the old leaves near the
+    // changed ones (their T-vertices and averaging partners may have
+    // changed), are rebuilt; every value is refreshed. Equivalent to
+    // constructing anew, at a cost proportional to the changed region.
     void update(tbb::task_arena& arena);
 
     // The leaf of face `face` that contains x (or is nearest to it).
     int locateLeaf(int face, const Vec3& x) const;
+
+    // Boundary slots held, in use or free (for tests: folds reuse them).
+    std::size_t boundarySlots() const { return boundaries_.size(); }
 
   private:
     struct Key {
@@ -77,6 +81,10 @@ class Reconstruction {
     void computeValues(int leaf, Boundary& b) const;
     void addCorners(int leaf);
     void removeCorners(int leaf);
+    void removeCornerAt(int leaf, const Vec3& p);
+    // A free slot of boundaries_ (reused after a fold), and giving one back.
+    int takeSlot();
+    void freeSlot(int slot);
 
     Key key(const Vec3& p) const;
     // Leaves with a corner at p on a surface compatible with normal n.
@@ -92,6 +100,7 @@ class Reconstruction {
     std::unordered_map<Key, std::vector<int>, KeyHash> corners_;
     std::vector<int> boundaryOf_;  // element -> index into boundaries_, -1 for interior
     std::vector<Boundary> boundaries_;
+    std::vector<int> freeSlots_;
 };
 
 }  // namespace hirad

@@ -426,8 +426,11 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
             }
         }
         countStats(st, st.stats);
-        if (folded) {
-            impl_->reconstruction = std::make_unique<Reconstruction>(st, arena);  // fewer elements
+        if (folded && st.elements.size() > elementsAtStart) {
+            // Folded, then split again: new elements reuse the folded ones' ids.
+            impl_->reconstruction = std::make_unique<Reconstruction>(st, arena);
+        } else if (folded) {
+            impl_->reconstruction->update(arena);  // fewer elements: the folded region
         } else if (st.elements.size() == elementsAtStart) {
             impl_->reconstruction->refreshValues(arena);  // same mesh: values only
         } else {

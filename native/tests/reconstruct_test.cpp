@@ -8,6 +8,7 @@
 #include <array>
 #include <cmath>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "patches.h"
@@ -99,6 +100,56 @@ TEST(Reconstruction, UpdateAfterSplitsEqualsRebuild) {
         }
     }
     EXPECT_EQ(compared, 3 * 41 * 41);
+}
+
+// Mesh folding as foldJournal does it: the elements from `count` on go, and
+// the elements split since become leaves again.
+void foldTo(SolverState& st, int count) {
+    for (int e = 0; e < count; ++e) {
+        if (st.elements[e].firstChild >= count) st.elements[e].firstChild = -1;
+    }
+    st.elements.resize(count);
+}
+
+void expectSameEverywhere(const Scene& scene, const Reconstruction& a, const Reconstruction& b) {
+    for (int f = 0; f < scene.numFaces(); ++f) {
+        for (int i = 0; i <= 40; ++i) {
+            for (int j = 0; j <= 40; ++j) {
+                const double s = i / 40.0, t = j / 40.0;
+                const Vec3 x = f == 0 ? Vec3(s, t, 0) : f == 1 ? Vec3(1 + s, t, 0) : Vec3(s, 1, t);
+                const Rgb u = a.radiosityAt(f, x), v = b.radiosityAt(f, x);
+                ASSERT_TRUE((u == v).all()) << "face " << f << " at " << x.transpose();
+            }
+        }
+    }
+}
+
+TEST(Reconstruction, UpdateAfterFoldEqualsRebuild) {
+    // Split, fold back, split again and fold again, updating after each step
+    // as light updates do: each time the same as a reconstruction built anew,
+    // and the boundaries' storage does not grow over the cycles.
+    const Scene scene = floorAndWall();
+    auto st = makeState(scene);
+    tbb::task_arena arena(2);
+    for (int k = 0; k < 2; ++k) splitLeavesNear(*st, Vec3(1, 0.5, 0), 10);
+    const int base = static_cast<int>(st->elements.size());
+    setIrradiance(*st);
+    Reconstruction incremental(*st, arena);
+    std::size_t slots = 0;
+    for (int cycle = 0; cycle < 3; ++cycle) {
+        for (int k = 0; k < 3; ++k) splitLeavesNear(*st, Vec3(0.9, 0.8, 0), 0.35);
+        setIrradiance(*st);
+        incremental.update(arena);
+        SCOPED_TRACE("cycle " + std::to_string(cycle) + ", split");
+        expectSameEverywhere(scene, incremental, Reconstruction(*st, arena));
+        foldTo(*st, base);
+        setIrradiance(*st);
+        incremental.update(arena);
+        SCOPED_TRACE("cycle " + std::to_string(cycle) + ", folded");
+        expectSameEverywhere(scene, incremental, Reconstruction(*st, arena));
+        if (cycle == 0) slots = incremental.boundarySlots();
+        EXPECT_EQ(incremental.boundarySlots(), slots);
+    }
 }
 
 TEST(Reconstruction, LocateLeafFindsTheLeafHoldingThePoint) {
