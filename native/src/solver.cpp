@@ -60,7 +60,9 @@ void countStats(const SolverState& st, SolverStats& s) {
             sizeof(int) +
         st.clusterRootArea.capacity() * sizeof(double) +
         st.clusterRootShapes.capacity() * sizeof(SolverState::RootShape) +
-        st.gatherStart.capacity() * sizeof(std::int64_t));
+        st.gatherStart.capacity() * sizeof(std::int64_t) +
+        (st.baseEmission.capacity() + st.transportAdd.capacity()) * sizeof(Eigen::Array3f) +
+        st.emissionChangedFaces.capacity());
     // A link is kept twice: as a Link on its receiver (for refinement and
     // updates) and as a GatherLink (what sweeps read).
     s.linkBytes =

@@ -63,10 +63,11 @@ def test_stats_memory(room):
     assert st["link_bytes"] == pytest.approx(st["bytes_per_link"] * st["links"])
     assert st["element_bytes"] == pytest.approx(st["bytes_per_element"] * st["elements"])
     assert st["peak_memory_bytes"] >= st["element_bytes"] + st["link_bytes"]
-    # FE adds no element: the element storage stays as it was. Face 0 is the floor, y = 0.
+    # FE adds no element: the element storage grows only by the update's additive transport
+    # correction, three floats per element (state.h's transportAdd). Face 0 is the floor.
     s.add_light(0, np.array([[0.7, 0.0, 0.7], [0.7, 0.0, 0.9], [0.9, 0.0, 0.9]]),
                 [1.0, 1.0, 1.0], method="fe")
-    assert s.stats()["element_bytes"] == st["element_bytes"]
+    assert s.stats()["element_bytes"] == st["element_bytes"] + 12 * st["elements"]
     assert "solved=True" in repr(s) and "Scene(meshes=" in repr(room)
 
 
