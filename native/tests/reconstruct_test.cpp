@@ -1,6 +1,6 @@
 // The smooth reconstruction (native/src/reconstruct.h): an incremental update
-// after elements split must give exactly what a reconstruction built anew
-// gives, since AR updates rely on it.
+// after elements split, or were folded back, must give exactly what a
+// reconstruction built anew gives, since AR updates rely on it.
 #include "reconstruct.h"
 
 #include <gtest/gtest.h>
@@ -73,6 +73,29 @@ void splitLeavesNear(SolverState& st, const Vec3& p, double r) {
     }
 }
 
+// Mesh folding as foldJournal does it: the elements from `count` on go, and
+// the elements split since become leaves again.
+void foldTo(SolverState& st, int count) {
+    for (int e = 0; e < count; ++e) {
+        if (st.elements[e].firstChild >= count) st.elements[e].firstChild = -1;
+    }
+    st.elements.resize(count);
+}
+
+// Bitwise the same radiosity at the points of a 41 x 41 grid on each face.
+void expectSameEverywhere(const Scene& scene, const Reconstruction& a, const Reconstruction& b) {
+    for (int f = 0; f < scene.numFaces(); ++f) {
+        for (int i = 0; i <= 40; ++i) {
+            for (int j = 0; j <= 40; ++j) {
+                const double s = i / 40.0, t = j / 40.0;
+                const Vec3 x = f == 0 ? Vec3(s, t, 0) : f == 1 ? Vec3(1 + s, t, 0) : Vec3(s, 1, t);
+                const Rgb u = a.radiosityAt(f, x), v = b.radiosityAt(f, x);
+                ASSERT_TRUE((u == v).all()) << "face " << f << " at " << x.transpose();
+            }
+        }
+    }
+}
+
 TEST(Reconstruction, UpdateAfterSplitsEqualsRebuild) {
     const Scene scene = floorAndWall();
     auto st = makeState(scene);
@@ -85,43 +108,7 @@ TEST(Reconstruction, UpdateAfterSplitsEqualsRebuild) {
     for (int k = 0; k < 3; ++k) splitLeavesNear(*st, Vec3(0.9, 0.8, 0), 0.35);
     setIrradiance(*st);
     incremental.update(arena);
-    const Reconstruction rebuilt(*st, arena);
-
-    int compared = 0;
-    for (int f = 0; f < scene.numFaces(); ++f) {
-        for (int a = 0; a <= 40; ++a) {
-            for (int b = 0; b <= 40; ++b) {
-                const double s = a / 40.0, t = b / 40.0;
-                const Vec3 x = f == 0 ? Vec3(s, t, 0) : f == 1 ? Vec3(1 + s, t, 0) : Vec3(s, 1, t);
-                const Rgb u = incremental.radiosityAt(f, x), v = rebuilt.radiosityAt(f, x);
-                ASSERT_TRUE((u == v).all()) << "face " << f << " at " << x.transpose();
-                ++compared;
-            }
-        }
-    }
-    EXPECT_EQ(compared, 3 * 41 * 41);
-}
-
-// Mesh folding as foldJournal does it: the elements from `count` on go, and
-// the elements split since become leaves again.
-void foldTo(SolverState& st, int count) {
-    for (int e = 0; e < count; ++e) {
-        if (st.elements[e].firstChild >= count) st.elements[e].firstChild = -1;
-    }
-    st.elements.resize(count);
-}
-
-void expectSameEverywhere(const Scene& scene, const Reconstruction& a, const Reconstruction& b) {
-    for (int f = 0; f < scene.numFaces(); ++f) {
-        for (int i = 0; i <= 40; ++i) {
-            for (int j = 0; j <= 40; ++j) {
-                const double s = i / 40.0, t = j / 40.0;
-                const Vec3 x = f == 0 ? Vec3(s, t, 0) : f == 1 ? Vec3(1 + s, t, 0) : Vec3(s, 1, t);
-                const Rgb u = a.radiosityAt(f, x), v = b.radiosityAt(f, x);
-                ASSERT_TRUE((u == v).all()) << "face " << f << " at " << x.transpose();
-            }
-        }
-    }
+    expectSameEverywhere(scene, incremental, Reconstruction(*st, arena));
 }
 
 TEST(Reconstruction, UpdateAfterFoldEqualsRebuild) {
