@@ -515,60 +515,68 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
     auto pushTo = [&](int node) -> std::vector<Link>& {
         return isCluster(node) ? pushedToClusters[~node] : pushed[node];
     };
-    chunkedFor(st, arena, n + nc, 16, [&](const tbb::blocked_range<int>& range) {
-        RayFpuScope fpu;
-        RayCounter rays;
-        int kids[32], sourceKids[32];
-        for (int i = range.begin(); i < range.end(); ++i) {
-            if (actions[i].empty()) continue;
-            const int ri = nodeOf(i);
-            saveLinks(st, ri);  // this task owns ri's slot
-            std::vector<Link>& list = nodeLinks(st, ri);
-            std::vector<Link> kept;
-            std::vector<Link> old = std::move(list);
-            kept.reserve(old.size());
-            for (size_t k = 0; k < old.size(); ++k) {
-                const Link& l = old[k];
-                Link nl;
-                switch (actions[i][k]) {
-                    case kKeep:
-                        kept.push_back(l);
-                        break;
-                    case kSplitReceiver: {
-                        const int m = nodeChildren(st, ri, kids);
-                        for (int c = 0; c < m; ++c) {
-                            if (makeNodeLink(st, kids[c], l.source, nl, rays))
-                                pushTo(kids[c]).push_back(nl);
-                        }
-                        break;
-                    }
-                    case kSplitSource: {
-                        const int m = nodeChildren(st, l.source, sourceKids);
-                        for (int c = 0; c < m; ++c) {
-                            if (makeNodeLink(st, ri, sourceKids[c], nl, rays)) kept.push_back(nl);
-                        }
-                        break;
-                    }
-                    case kSplitBoth: {
-                        // A cluster's light onto itself: its children's onto
-                        // each other (a planar patch does not see itself).
-                        const int m = nodeChildren(st, ri, kids);
-                        for (int a = 0; a < m; ++a) {
-                            for (int b = 0; b < m; ++b) {
-                                if (a == b && !isCluster(kids[a])) continue;
-                                if (makeNodeLink(st, kids[a], kids[b], nl, rays))
-                                    pushTo(kids[a]).push_back(nl);
-                            }
-                        }
-                        break;
-                    }
-                }
-            }
-            list = std::move(kept);
-        }
-        st.rays += rays.count;
-        st.rayNanoseconds += rays.nanoseconds;
-    });
+    // Only the receivers with something to split, one at a time: their
+    // costs differ by orders of magnitude and bunch up in id order.
+    std::vector<int> work;
+    for (int i = 0; i < n + nc; ++i) {
+        if (!actions[i].empty()) work.push_back(i);
+    }
+    chunkedFor(st, arena, static_cast<int>(work.size()), 1,
+               [&](const tbb::blocked_range<int>& range) {
+                   RayFpuScope fpu;
+                   RayCounter rays;
+                   int kids[32], sourceKids[32];
+                   for (int w = range.begin(); w < range.end(); ++w) {
+                       const int i = work[w];
+                       const int ri = nodeOf(i);
+                       saveLinks(st, ri);  // this task owns ri's slot
+                       std::vector<Link>& list = nodeLinks(st, ri);
+                       std::vector<Link> kept;
+                       std::vector<Link> old = std::move(list);
+                       kept.reserve(old.size());
+                       for (size_t k = 0; k < old.size(); ++k) {
+                           const Link& l = old[k];
+                           Link nl;
+                           switch (actions[i][k]) {
+                               case kKeep:
+                                   kept.push_back(l);
+                                   break;
+                               case kSplitReceiver: {
+                                   const int m = nodeChildren(st, ri, kids);
+                                   for (int c = 0; c < m; ++c) {
+                                       if (makeNodeLink(st, kids[c], l.source, nl, rays))
+                                           pushTo(kids[c]).push_back(nl);
+                                   }
+                                   break;
+                               }
+                               case kSplitSource: {
+                                   const int m = nodeChildren(st, l.source, sourceKids);
+                                   for (int c = 0; c < m; ++c) {
+                                       if (makeNodeLink(st, ri, sourceKids[c], nl, rays))
+                                           kept.push_back(nl);
+                                   }
+                                   break;
+                               }
+                               case kSplitBoth: {
+                                   // A cluster's light onto itself: its children's onto
+                                   // each other (a planar patch does not see itself).
+                                   const int m = nodeChildren(st, ri, kids);
+                                   for (int a = 0; a < m; ++a) {
+                                       for (int b = 0; b < m; ++b) {
+                                           if (a == b && !isCluster(kids[a])) continue;
+                                           if (makeNodeLink(st, kids[a], kids[b], nl, rays))
+                                               pushTo(kids[a]).push_back(nl);
+                                       }
+                                   }
+                                   break;
+                               }
+                           }
+                       }
+                       list = std::move(kept);
+                   }
+                   st.rays += rays.count;
+                   st.rayNanoseconds += rays.nanoseconds;
+               });
     if (st.refineLimited) st.candidateElement.resize(st.elements.size(), 0);
     auto addCandidate = [&](int node) {
         if (!st.refineLimited) return;
