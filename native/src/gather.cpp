@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 
 #include "cluster.h"
 #include "state.h"
@@ -87,6 +88,13 @@ void buildGatherLinks(SolverState& st, tbb::task_arena& arena) {
 
 }  // namespace
 
+// Below this many links a sweep runs on the calling thread: starting the
+// parallel loops costs more than they save. On this machine (2 cores) the
+// sweeps of a Cornell-box light update (88k links) took 1.7 ms serial against
+// 2.5 ms in parallel, FE on the 5,510-face box (239k) 6.6 ms against 7.5, and
+// at 365k-765k links (bench_scale, 10k faces) both were about the same.
+constexpr std::int64_t kSerialSweepLinks = 500000;
+
 double gatherSweep(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
     const int nc = static_cast<int>(st.clusters.size());
@@ -119,32 +127,42 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
     thread_local std::vector<Rgb> rootPowerStore;
     std::vector<Rgb>& rootPower = rootPowerStore;
     rootPower.assign(nc > 0 ? st.clusterRoots.size() + 1 : 0, Rgb::Zero());
-    arena.execute([&] {
-        tbb::parallel_for(tbb::blocked_range<int>(0, n + nc, 1024),
-                          [&](const tbb::blocked_range<int>& range) {
-                              for (int i = range.begin(); i < range.end(); ++i) {
-                                  if (i < n) {
-                                      b[i] = st.elements[i].radiosity;
-                                  } else {
-                                      b[~(i - n)] = st.clusters[i - n].radiosity;
-                                  }
-                              }
-                          });
-        tbb::parallel_for(tbb::blocked_range<int>(0, n + nc, 256),
-                          [&](const tbb::blocked_range<int>& range) {
-                              for (int i = range.begin(); i < range.end(); ++i) {
-                                  if (i < n) {
-                                      st.elements[i].gathered = gather(i);
-                                  } else {
-                                      st.clusters[i - n].gathered = gather(i);
-                                  }
-                              }
-                          });
+    // Each loop's iterations are independent: the serial and parallel sweeps
+    // give the same numbers.
+    const bool serial = static_cast<std::int64_t>(st.gatherLinks.size()) < kSerialSweepLinks;
+    auto forRange = [serial](const tbb::blocked_range<int>& range, const auto& f) {
+        if (serial) {
+            f(tbb::blocked_range<int>(range.begin(), range.end()));
+        } else {
+            tbb::parallel_for(range, f);
+        }
+    };
+    auto sweep = [&] {
+        forRange(tbb::blocked_range<int>(0, n + nc, 1024),
+                 [&](const tbb::blocked_range<int>& range) {
+                     for (int i = range.begin(); i < range.end(); ++i) {
+                         if (i < n) {
+                             b[i] = st.elements[i].radiosity;
+                         } else {
+                             b[~(i - n)] = st.clusters[i - n].radiosity;
+                         }
+                     }
+                 });
+        forRange(tbb::blocked_range<int>(0, n + nc, 256),
+                 [&](const tbb::blocked_range<int>& range) {
+                     for (int i = range.begin(); i < range.end(); ++i) {
+                         if (i < n) {
+                             st.elements[i].gathered = gather(i);
+                         } else {
+                             st.clusters[i - n].gathered = gather(i);
+                         }
+                     }
+                 });
         for (int c = 0; c < nc; ++c) {
             const int p = st.clusters[c].parent;
             above[c] = (p >= 0 ? above[p] : Rgb::Zero()) + st.clusters[c].gathered;
         }
-        tbb::parallel_for(
+        forRange(
             tbb::blocked_range<int>(0, st.numRoots, 16), [&](const tbb::blocked_range<int>& range) {
                 for (int root = range.begin(); root < range.end(); ++root) {
                     const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
@@ -157,17 +175,22 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
         if (nc > 0) {
             // Cluster radiosity: the area mean of its roots'.
             for (size_t k = 1; k < rootPower.size(); ++k) rootPower[k] += rootPower[k - 1];
-            tbb::parallel_for(
-                tbb::blocked_range<int>(0, nc, 1024), [&](const tbb::blocked_range<int>& range) {
-                    for (int c = range.begin(); c < range.end(); ++c) {
-                        Cluster& cl = st.clusters[c];
-                        const Rgb p =
-                            rootPower[cl.firstRoot + cl.numRoots] - rootPower[cl.firstRoot];
-                        cl.radiosity = cl.area > 0 ? Rgb(p / cl.area) : Rgb::Zero();
-                    }
-                });
+            forRange(tbb::blocked_range<int>(0, nc, 1024),
+                     [&](const tbb::blocked_range<int>& range) {
+                         for (int c = range.begin(); c < range.end(); ++c) {
+                             Cluster& cl = st.clusters[c];
+                             const Rgb p =
+                                 rootPower[cl.firstRoot + cl.numRoots] - rootPower[cl.firstRoot];
+                             cl.radiosity = cl.area > 0 ? Rgb(p / cl.area) : Rgb::Zero();
+                         }
+                     });
         }
-    });
+    };
+    if (serial) {
+        sweep();
+    } else {
+        arena.execute(sweep);
+    }
     double maxChange = 0, maxB = 0;
     for (const SweepChange& c : change) {
         maxChange = std::max(maxChange, c.change);
