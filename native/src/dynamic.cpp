@@ -233,16 +233,19 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         int sweeps = 0, extrapolations = 0;
         double change = s.settings.tolerance;
         while (sweeps < kMaxSweeps && change >= s.settings.tolerance) {
-            std::swap(older, old);
-            std::swap(olderClusters, oldClusters);
-            snapshot(old, oldClusters);
+            const bool mayExtrapolate = extrapolations < kMaxExtrapolations;
+            if (mayExtrapolate) {
+                std::swap(older, old);
+                std::swap(olderClusters, oldClusters);
+                snapshot(old, oldClusters);
+            }
             change = gatherChange(s, arena);
             ++sweeps;
             changes[2] = changes[1], changes[1] = changes[0], changes[0] = change;
-            if (change < s.settings.tolerance || sweeps < 3 || !(changes[2] > 0)) continue;
+            if (change < s.settings.tolerance || !(changes[2] > 0)) continue;
             const double r = changes[0] / changes[2];
-            if (extrapolations < kMaxExtrapolations && ratio > 0 &&
-                std::abs(r - ratio) < kStableRatio * r && r < kMaxExtrapolatedRatio) {
+            if (mayExtrapolate && ratio > 0 && std::abs(r - ratio) < kStableRatio * r &&
+                r < kMaxExtrapolatedRatio) {
                 const double w = r / (1 - r);
                 for (size_t e = 0; e < s.elements.size(); ++e) {
                     Element& el = s.elements[e];
@@ -255,7 +258,6 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
                 ++extrapolations;
                 ratio = 0;
                 changes[0] = changes[1] = changes[2] = 0;  // fresh ratios before the next
-                sweeps = 0;
                 continue;
             }
             ratio = r;

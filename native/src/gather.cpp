@@ -8,7 +8,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 
 #include "cluster.h"
 #include "state.h"
@@ -132,7 +131,7 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
     const bool serial = static_cast<std::int64_t>(st.gatherLinks.size()) < kSerialSweepLinks;
     auto forRange = [serial](const tbb::blocked_range<int>& range, const auto& f) {
         if (serial) {
-            f(tbb::blocked_range<int>(range.begin(), range.end()));
+            f(range);
         } else {
             tbb::parallel_for(range, f);
         }

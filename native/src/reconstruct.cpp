@@ -55,13 +55,7 @@ void Reconstruction::addCorners(int leaf) {
 
 void Reconstruction::removeCorners(int leaf) {
     const Element& el = st_.elements[leaf];
-    for (int k = 0; k < el.numCorners; ++k) {
-        auto it = corners_.find(key(el.corners[k]));
-        if (it == corners_.end()) continue;
-        std::vector<int>& v = it->second;
-        v.erase(std::remove(v.begin(), v.end(), leaf), v.end());
-        if (v.empty()) corners_.erase(it);
-    }
+    for (int k = 0; k < el.numCorners; ++k) removeCornerAt(leaf, el.corners[k]);
 }
 
 void Reconstruction::removeCornerAt(int leaf, const Vec3& p) {

@@ -665,6 +665,34 @@ constexpr double kClusterPartError = 1e-4;
 
 namespace {
 
+// The point kernel cos cos A / r^2 (pi times the point form factor) of a
+// part at `centroid` with `normal` and `area`, seen from the leaf's centre;
+// 0 behind either plane.
+double kernelWeight(const Element& leaf, const Vec3& centroid, const Vec3& normal, double area) {
+    const Vec3 d = centroid - leaf.centroid;
+    const double r2 = d.squaredNorm();
+    return std::max(0.0, d.dot(leaf.normal)) * std::max(0.0, -d.dot(normal)) * area / (r2 * r2);
+}
+
+// Patch e's mean form factor over the leaf, as cheap as the distance allows:
+// the mean over the leaf's points when the leaf's radius is at least
+// nearLeaf times the distance; else from the leaf's centre, exactly when e's
+// radius is at least nearSource times it, by the point kernel otherwise.
+double leafFormFactor(const Element& leaf, double leafRadius, const Element& e, double eRadius,
+                      double nearLeaf, double nearSource) {
+    const Vec3 d = e.centroid - leaf.centroid;
+    const double dist = d.norm();
+    if (leafRadius >= nearLeaf * dist) return meanFormFactor(leaf, e);
+    if (eRadius >= nearSource * dist) {
+        return pointToPolygonFormFactor(leaf.centroid, leaf.normal, e.corners, e.numCorners,
+                                        e.normal);
+    }
+    const double cosR = leaf.normal.dot(d), cosS = -e.normal.dot(d);
+    if (cosR <= 0 || cosS <= 0) return 0.0;
+    const double d2 = dist * dist;
+    return cosR * cosS * e.area / (M_PI * d2 * d2);
+}
+
 // The light (per unit radiosity times radiosity: irradiance in radiance
 // units) that node `node` sends to the leaf's centroid, facing along the
 // leaf's normal, visibility left out, for the node values value(node)
@@ -677,21 +705,11 @@ template <class Value, class Active>
 Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius, double budget,
                    int node, const Value& value, const Active& active) {
     if (!isCluster(node)) {
-        const Element& e = st.elements[node];
         // From afar the kernel hardly varies over the leaf: its centre will
         // do; farther still, over the patch too: the point kernel.
-        const Vec3 d = e.centroid - leaf.centroid;
-        const double dist = d.norm();
-        if (leafRadius >= kLeafFarRatio * dist) return meanFormFactor(leaf, e) * value(node);
-        if (nodeRadius(st, node) >= kFarRadiusRatio * dist) {
-            return pointToPolygonFormFactor(leaf.centroid, leaf.normal, e.corners, e.numCorners,
-                                            e.normal) *
-                   value(node);
-        }
-        const double cosR = leaf.normal.dot(d), cosS = -e.normal.dot(d);
-        if (cosR <= 0 || cosS <= 0) return Rgb::Zero();
-        const double d2 = dist * dist;
-        return cosR * cosS * e.area / (M_PI * d2 * d2) * value(node);
+        return leafFormFactor(leaf, leafRadius, st.elements[node], nodeRadius(st, node),
+                              kLeafFarRatio, kFarRadiusRatio) *
+               value(node);
     }
     const Cluster& c = st.clusters[~node];
     const Vec3 d = c.centroid - leaf.centroid;
@@ -731,25 +749,19 @@ Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius
 namespace {
 
 // What link l brings to `leaf` with the leaf's own mean form factor fLeaf,
-// visibility left out, for the source-side values value(e) (radiosity, or a
-// change of emission). A coarse source's mean radiosity is right on average
+// visibility left out. A coarse source's mean radiosity is right on average
 // but not for every receiver: the point kernel from the leaf weights the
 // source's parts unequally, and in a room the two correlate (the bright
 // middle of a floor sees more of the ceiling than its dim edges), so the
 // plain mean loses energy link by link (4% of the indirect light of an empty
 // Cornell box). Where the kernel varies across a source with children, its
-// descendants down to kSourceDepth levels (or leaves) weight their values by
-// the point kernel cos cos A / r^2 from the leaf's centre, normalised to
-// fLeaf. A uniform value is left as it is (a closed room still gives
+// descendants down to kSourceDepth levels (or leaves) weight their
+// radiosities by the point kernel from the leaf's centre, normalised to
+// fLeaf. Uniform radiosity is left as it is (a closed room still gives
 // E / (1 - rho)).
-// uniform: the value is the same all over the source.
-template <class Value>
-Rgb exactFrom(const SolverState& st, const Element& leaf, const Link& l, double fLeaf,
-              const Value& value, bool uniform) {
+Rgb exactFrom(const SolverState& st, const Element& leaf, const Link& l, double fLeaf) {
     const Element& src = st.elements[l.source];
-    if (uniform || src.leaf() || l.sourceVariation < kSmoothKernelVariation) {
-        return fLeaf * value(l.source);
-    }
+    if (src.leaf() || l.sourceVariation < kSmoothKernelVariation) return fLeaf * src.radiosity;
     Rgb t = Rgb::Zero();
     double wsum = 0;
     int stack[4 * kSourceDepth], depth[4 * kSourceDepth], top = 0;
@@ -764,14 +776,11 @@ Rgb exactFrom(const SolverState& st, const Element& leaf, const Link& l, double 
             }
             continue;
         }
-        const Vec3 d = part.centroid - leaf.centroid;
-        const double r2 = d.squaredNorm();
-        const double w = std::max(0.0, d.dot(leaf.normal)) * std::max(0.0, -d.dot(part.normal)) *
-                         part.area / (r2 * r2);
-        t += w * value(c);
+        const double w = kernelWeight(leaf, part.centroid, part.normal, part.area);
+        t += w * part.radiosity;
         wsum += w;
     }
-    return wsum > 0 ? Rgb(fLeaf / wsum * t) : Rgb(fLeaf * value(l.source));
+    return wsum > 0 ? Rgb(fLeaf / wsum * t) : Rgb(fLeaf * src.radiosity);
 }
 
 // What the patch links along leaf li's chain (its own and its ancestors')
@@ -812,6 +821,23 @@ int leafChainLight(const SolverState& st, int li, const Value& value, const Take
     return root;
 }
 
+// Calls f(link) for the cluster-source links along leaf li's chain: its own
+// and its ancestors' (up to `root`), then those of the clusters above root,
+// skipping the lists of the nodes that visit(node) rejects.
+template <class Visit, class F>
+void forChainClusterLinks(const SolverState& st, int li, int root, const Visit& visit, const F& f) {
+    for (int a = li; a >= 0; a = st.elements[a].parent) {
+        if (!visit(a)) continue;
+        for (const Link& l : st.links[a]) {
+            if (isCluster(l.source)) f(l);
+        }
+    }
+    for (int c = st.rootCluster[root]; c >= 0; c = st.clusters[c].parent) {
+        if (!visit(~c)) continue;
+        for (const Link& l : st.clusterLinks[c]) f(l);
+    }
+}
+
 constexpr double kMinTransportScale = 0.5, kMaxTransportScale = 2.0;
 
 // A leaf's form factors may sum past 1 by this much (quadrature) before the
@@ -831,10 +857,8 @@ constexpr int kCorrectionSourceDepth = 2;
 
 void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
-    auto radiosity = [&](int e) -> const Rgb& { return st.elements[e].radiosity; };
-    auto nodeValue = [&](int node) -> const Rgb& { return nodeRadiosity(st, node); };
+    auto radiosity = [&](int node) -> const Rgb& { return nodeRadiosity(st, node); };
     auto every = [](int) { return true; };
-    auto always = [](int) { return true; };
     chunkedFor(st, arena, n, 64, [&](const tbb::blocked_range<int>& range) {
         for (int li = range.begin(); li < range.end(); ++li) {
             Element& leaf = st.elements[li];
@@ -846,7 +870,7 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             double closure = 0;
             auto exactOf = [&](const Link& l, double f) {
                 closure += double(l.visibility) * f;
-                return exactFrom(st, leaf, l, f, radiosity, false);
+                return exactFrom(st, leaf, l, f);
             };
             const int root = leafChainLight(st, li, radiosity, every, meanFormFactor, exactOf,
                                             every, hierarchical, exact);
@@ -864,7 +888,7 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                     hierarchical += double(l.formFactor) * l.visibility * b;
                     const Rgb light =
                         double(l.visibility) *
-                        clusterLightAt(st, leaf, leafRadius, budget, l.source, nodeValue, always);
+                        clusterLightAt(st, leaf, leafRadius, budget, l.source, radiosity, every);
                     exact += light;
                     // Its form factor at the leaf, as the light says (the
                     // link's own, the projected-area model's, may be well
@@ -873,14 +897,7 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                     b.maxCoeff(&c);
                     closure += b[c] > 0 ? light[c] / b[c] : double(l.visibility) * l.formFactor;
                 };
-                for (int a = li; a >= 0; a = st.elements[a].parent) {
-                    for (const Link& l : st.links[a]) {
-                        if (isCluster(l.source)) fromCluster(l);
-                    }
-                }
-                for (int c = st.rootCluster[root]; c >= 0; c = st.clusters[c].parent) {
-                    for (const Link& l : st.clusterLinks[c]) fromCluster(l);
-                }
+                forChainClusterLinks(st, li, root, every, fromCluster);
             }
             // More than the whole hemisphere: a shadow the coarse links'
             // rays missed (an ancestor's link to a floor that a block right
@@ -909,7 +926,6 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
         return e;
     };
     const int n = static_cast<int>(st.elements.size());
-    st.transportAdd.assign(n, Eigen::Array3f::Zero());
     // The change of emission on the changed faces (the leaves' own, the
     // interior nodes' area mean), and how it lies over each element: none
     // anywhere (most of a face with a small light on it: its links bring
@@ -944,7 +960,6 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
             classify(classify, r);
         }
     }
-    auto take = [&](int e) { return kind[e] != kNoChange; };
     // The clusters' change: the area mean of their children's, and whether
     // any part of them changed (children first: a cluster comes after its
     // parent).
@@ -977,7 +992,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
         }
         return false;
     };
-    std::vector<std::uint8_t> visitElement(n, 0), clusterVisit(nc, 0);
+    std::vector<std::uint8_t> visitNode(n + nc, 0);  // elements, then clusters
     std::atomic<bool> anyActive{false};
     arena.execute([&] {
         tbb::parallel_for(
@@ -986,7 +1001,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                     const bool a =
                         i < n ? activeList(st.links[i]) : activeList(st.clusterLinks[i - n]);
                     if (!a) continue;
-                    (i < n ? visitElement[i] : clusterVisit[i - n]) = 1;
+                    visitNode[i] = 1;
                     anyActive.store(true, std::memory_order_relaxed);
                 }
             });
@@ -995,7 +1010,8 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
         st.transportAdd.clear();
         return;
     }
-    auto elementVisit = [&](int e) { return visitElement[e] != 0; };
+    auto visit = [&](int node) { return visitNode[isCluster(node) ? n + ~node : node] != 0; };
+    st.transportAdd.assign(n, Eigen::Array3f::Zero());
     // For a varying change, its parts as exactFrom weighs them (descendants
     // down to kCorrectionSourceDepth levels, or leaves) side by side, and
     // their area moments:
@@ -1054,60 +1070,44 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                 // is then under about 2%), by the point kernel when the
                 // source is small too.
                 auto leafFactor = [&](const Element& at, const Element& src) {
-                    const Vec3 d = src.centroid - at.centroid;
-                    const double dist = d.norm();
-                    if (leafRadius >= kNearLeafRatio * dist) return meanFormFactor(at, src);
-                    const double srcRadius = std::sqrt(src.area / M_PI);
-                    if (srcRadius >= kNearLeafRatio * dist) {
-                        return pointToPolygonFormFactor(at.centroid, at.normal, src.corners,
-                                                        src.numCorners, src.normal);
-                    }
-                    const double cosR = at.normal.dot(d), cosS = -src.normal.dot(d);
-                    if (cosR <= 0 || cosS <= 0) return 0.0;
-                    const double d2 = dist * dist;
-                    return cosR * cosS * src.area / (M_PI * d2 * d2);
+                    return leafFormFactor(at, leafRadius, src, std::sqrt(src.area / M_PI),
+                                          kNearLeafRatio, kNearLeafRatio);
                 };
+                // As exactFrom, on the change. A uniform change (no moments)
+                // or a smooth kernel: the mean.
                 auto exactOf = [&](const Link& l, double f) -> Rgb {
                     const int src = l.source;
-                    if (kind[src] == kUniformChange) return f * change(src);
-                    const Element& s = st.elements[src];
-                    if (momentOf[src] >= 0 && l.sourceVariation >= kSmoothKernelVariation) {
-                        // exactFrom's weights cos cos A / r^4 to first order
-                        // about the source's centroid, where the source is
-                        // small for its distance and height over the leaf.
-                        const Vec3 d = s.centroid - leaf.centroid;
-                        const double r2 = d.squaredNorm(), height = d.dot(leaf.normal);
-                        const double radius = std::sqrt(s.area / M_PI);
-                        if (radius < kNearLeafRatio * std::sqrt(r2) && height > 3 * radius) {
-                            const Moments& m = moments[momentOf[src]];
-                            const Vec3 g = leaf.normal / height - 4.0 * d / r2;
-                            Rgb mean;
-                            for (int c = 0; c < 3; ++c) {
-                                mean[c] = (m.first[c] + g.dot(m.second.col(c))) / m.area;
-                            }
-                            return f * mean;
-                        }
-                    }
                     if (momentOf[src] < 0 || l.sourceVariation < kSmoothKernelVariation) {
                         return f * change(src);
                     }
-                    // exactFrom over the parts.
                     const Moments& m = moments[momentOf[src]];
+                    const Element& s = st.elements[src];
+                    const Vec3 d = s.centroid - leaf.centroid;
+                    const double r2 = d.squaredNorm(), height = d.dot(leaf.normal);
+                    const double radius = std::sqrt(s.area / M_PI);
+                    if (radius < kNearLeafRatio * std::sqrt(r2) && height > 3 * radius) {
+                        // The weights to first order about the source's
+                        // centroid: it is small for its distance and height
+                        // over the leaf.
+                        const Vec3 g = leaf.normal / height - 4.0 * d / r2;
+                        Rgb mean;
+                        for (int c = 0; c < 3; ++c) {
+                            mean[c] = (m.first[c] + g.dot(m.second.col(c))) / m.area;
+                        }
+                        return f * mean;
+                    }
                     Rgb t = Rgb::Zero();
                     double wsum = 0;
                     for (int p = m.firstPart; p < m.endPart; ++p) {
-                        const Vec3 d = parts[p].centroid - leaf.centroid;
-                        const double r2 = d.squaredNorm();
-                        const double w = std::max(0.0, d.dot(leaf.normal)) *
-                                         std::max(0.0, -d.dot(parts[p].normal)) * parts[p].area /
-                                         (r2 * r2);
+                        const double w =
+                            kernelWeight(leaf, parts[p].centroid, parts[p].normal, parts[p].area);
                         t += w * parts[p].change;
                         wsum += w;
                     }
                     return wsum > 0 ? Rgb(f / wsum * t) : Rgb(f * change(src));
                 };
-                const int root = leafChainLight(st, li, change, take, leafFactor, exactOf,
-                                                elementVisit, hierarchical, exact);
+                const int root = leafChainLight(st, li, change, nodeActive, leafFactor, exactOf,
+                                                visit, hierarchical, exact);
                 if (nc > 0) {
                     // Cluster links from clusters holding a change, at the
                     // leaf (as normalizeTransport evaluates them).
@@ -1119,16 +1119,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                             double(l.visibility) * clusterLightAt(st, leaf, leafRadius, budget,
                                                                   l.source, nodeDelta, nodeActive);
                     };
-                    for (int a = li; a >= 0; a = st.elements[a].parent) {
-                        if (!elementVisit(a)) continue;
-                        for (const Link& l : st.links[a]) {
-                            if (isCluster(l.source)) fromCluster(l);
-                        }
-                    }
-                    for (int c = st.rootCluster[root]; c >= 0; c = st.clusters[c].parent) {
-                        if (!clusterVisit[c]) continue;
-                        for (const Link& l : st.clusterLinks[c]) fromCluster(l);
-                    }
+                    forChainClusterLinks(st, li, root, visit, fromCluster);
                 }
                 Eigen::Array3f add = Eigen::Array3f::Zero();
                 for (int c = 0; c < 3; ++c) {
