@@ -4,6 +4,9 @@
 // triangles. Links live on their receiver.
 #pragma once
 
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -33,22 +36,45 @@ struct Element {
     bool leaf() const { return firstChild < 0; }
 };
 
-// A receiver gathers F * V * B(source) over this link.
+// A float in 16 bits: IEEE half precision (Eigen's), 11 significant bits,
+// with infinity. For link variations, which only feed thresholds.
+class Float16 {
+  public:
+    Float16(float v = 0) : h_(v) {}  // NOLINT: converts like a float
+    operator float() const { return static_cast<float>(h_); }
+
+  private:
+    Eigen::half h_;
+};
+
+// A fraction in [0, 1] in 16 bits: steps of 1/65535, with 0 and 1 exact.
+class Fraction16 {
+  public:
+    Fraction16(float v = 1)  // NOLINT: converts like a float
+        : q_(static_cast<std::uint16_t>(std::lround(std::clamp(v, 0.0f, 1.0f) * 65535.0f))) {}
+    operator float() const { return q_ / 65535.0f; }
+
+  private:
+    std::uint16_t q_;
+};
+
+// A receiver gathers F * V * B(source) over this link. 16 bytes: a scene of
+// a million faces holds tens of millions of links.
 struct Link {
     int source = 0;
-    float formFactor = 0;  // F receiver <- source, unoccluded, mean over receiver points
-    float visibility = 1;  // fraction of shadow rays unblocked
+    float formFactor = 0;   // F receiver <- source, unoccluded, mean over receiver points
+    Fraction16 visibility;  // fraction of shadow rays unblocked
     // Relative variation (max - min) / mean of the point form factor across
     // the receiver's points and, by the reverse form factor, the source's.
-    float receiverVariation = 0;
-    float sourceVariation = 0;
-    // For a partly blocked link: the shadow boundary crosses the receiver
-    // (rather than the source).
-    bool shadowOnReceiver = true;
+    Float16 receiverVariation, sourceVariation;
     // Some point of the receiver (or source) sees nothing of the other.
     bool horizon = false;
-    bool horizonOnReceiver = false;
+    // Where the link's visibility edge runs, across the receiver (rather
+    // than the source): for a partly blocked link the shadow boundary, else
+    // the horizon (when `horizon`).
+    bool edgeOnReceiver = false;
 };
+static_assert(sizeof(Link) == 16, "Link: 16 bytes");
 
 // Sets normal, centroid and area of an element from its corners.
 void updateGeometry(Element& e);

@@ -112,7 +112,7 @@ void linkFormFactor(const Element& r, const Element& s, Link& l) {
     // sees nothing of it: a visibility edge like a shadow's, e.g. the floor
     // under a wall's plane, which must not get the wall's light.
     l.horizon = atR.min == 0 || atS.min == 0;
-    l.horizonOnReceiver = atR.min == 0;
+    l.edgeOnReceiver = atR.min == 0;
 }
 
 // The same mean form factor without the variation estimates.
@@ -149,7 +149,6 @@ double quadrantSpread(const int* hit, const int* total) {
 void linkVisibility(const SolverState& st, int ri, int si, Link& l, RayCounter& rays) {
     const int n = st.settings.visibilityRays;
     l.visibility = 1;
-    l.shadowOnReceiver = true;
     if (n == 0) return;
     const Element& r = st.elements[ri];
     const Element& s = st.elements[si];
@@ -184,7 +183,9 @@ void linkVisibility(const SolverState& st, int ri, int si, Link& l, RayCounter& 
         ++totS[quad[i] >> 2];
     }
     l.visibility = float(double(unblocked) / valid);
-    l.shadowOnReceiver = quadrantSpread(hitR, totR) >= quadrantSpread(hitS, totS);
+    if (l.visibility > 0 && l.visibility < 1) {
+        l.edgeOnReceiver = quadrantSpread(hitR, totR) >= quadrantSpread(hitS, totS);
+    }
 }
 
 bool makeLink(const SolverState& st, int ri, int si, Link& out, RayCounter& rays) {
@@ -247,7 +248,6 @@ LinkError linkError(const SolverState& st, const Element& r, const Link& l) {
     const double power = (r.reflectance * s.radiosity).maxCoeff() * l.formFactor * r.area;
     const bool partly = l.visibility > 0 && l.visibility < 1;
     const bool shadow = partly || l.horizon;
-    const bool onReceiver = partly ? l.shadowOnReceiver : l.horizonOnReceiver;
     const double shadowErr = shadow ? (r.contact ? power * st.emittedArea / r.area : power) : 0.0;
     const double errR = splitR ? power * l.receiverVariation : 0.0;
     const double errS = splitS ? power * l.sourceVariation : 0.0;
@@ -258,7 +258,7 @@ LinkError linkError(const SolverState& st, const Element& r, const Link& l) {
         e.action = larger;
     } else if (shadowErr >= std::max(errR, errS)) {
         e.error = shadowErr;
-        e.action = (onReceiver && splitR) || !splitS ? kSplitReceiver : kSplitSource;
+        e.action = (l.edgeOnReceiver && splitR) || !splitS ? kSplitReceiver : kSplitSource;
         if (e.action == kSplitReceiver) e.receiverShadow = shadowErr;
     } else {
         e.error = std::max(errR, errS);

@@ -288,8 +288,8 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
     if (progress && !progress(1.0)) throw Cancelled();
     st->poll = nullptr;
 
-    // The mesh is final: give back the link lists' growth slack (a third of
-    // their storage: 36 bytes a link before, sizeof(Link) = 24 after).
+    // The mesh is final: give back the link lists' growth slack (up to half
+    // of their storage).
     for (auto& l : st->links) l.shrink_to_fit();
     for (auto& l : st->clusterLinks) l.shrink_to_fit();
     st->links.shrink_to_fit();
