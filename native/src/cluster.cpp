@@ -117,8 +117,8 @@ void buildClusters(SolverState& s) {
         cl.area = 0;
         cl.centroid = Vec3::Zero();
         cl.areaNormal = Vec3::Zero();
-        cl.normalSpread = Eigen::Matrix3d::Zero();
-        cl.reflectance = Rgb::Zero();
+        cl.normalSpread = SymmetricMatrix3f();
+        cl.reflectance = Rgbf::Zero();
         for (int k = cl.firstChild; k < cl.firstChild + cl.numChildren; ++k) {
             const int child = s.clusterChildren[k];
             if (isCluster(child)) {
@@ -133,27 +133,28 @@ void buildClusters(SolverState& s) {
                 cl.area += e.area;
                 cl.centroid += e.area * e.centroid;
                 cl.areaNormal += e.area * e.normal;
-                cl.normalSpread += e.area * e.normal * e.normal.transpose();
+                cl.normalSpread.addOuter(e.area, e.normal);
                 cl.reflectance = cl.reflectance.max(e.reflectance);
             }
         }
         cl.centroid = cl.area > 0 ? Vec3(cl.centroid / cl.area) : Vec3::Zero();
         cl.orientationUncertainty =
-            cl.area > 0 ? std::clamp(1.0 - cl.areaNormal.norm() / cl.area, 0.0, 1.0) : 0.0;
+            float(cl.area > 0 ? std::clamp(1.0 - cl.areaNormal.norm() / cl.area, 0.0, 1.0) : 0.0);
         const double nn = cl.areaNormal.norm();
-        cl.thickness = 0;
-        cl.minNormalCosine = nn > 0 ? 1.0 : -1.0;
+        double thickness = 0, minCosine = nn > 0 ? 1.0 : -1.0;
         if (nn > 0) {
             const Vec3 axis = cl.areaNormal / nn;
             for (int k = cl.firstRoot; k < cl.firstRoot + cl.numRoots; ++k) {
                 const Element& e = s.elements[s.clusterRoots[k]];
-                cl.minNormalCosine = std::min(cl.minNormalCosine, e.normal.dot(axis));
+                minCosine = std::min(minCosine, e.normal.dot(axis));
                 for (int j = 0; j < e.numCorners; ++j) {
-                    cl.thickness =
-                        std::max(cl.thickness, std::abs((e.corners[j] - cl.centroid).dot(axis)));
+                    thickness =
+                        std::max(thickness, std::abs((e.corners[j] - cl.centroid).dot(axis)));
                 }
             }
         }
+        cl.thickness = float(thickness);
+        cl.minNormalCosine = float(minCosine);
         cl.radius = 0;
         for (int k = cl.firstChild; k < cl.firstChild + cl.numChildren; ++k) {
             const int child = s.clusterChildren[k];
@@ -181,7 +182,7 @@ const Rgb& nodeRadiosity(const SolverState& s, int node) {
     return isCluster(node) ? s.clusters[~node].radiosity : s.elements[node].radiosity;
 }
 
-const Rgb& nodeReflectance(const SolverState& s, int node) {
+const Rgbf& nodeReflectance(const SolverState& s, int node) {
     return isCluster(node) ? s.clusters[~node].reflectance : s.elements[node].reflectance;
 }
 
@@ -211,7 +212,7 @@ double projectedArea(const SolverState& s, int node, const Vec3& w) {
         return e.area * std::max(0.0, e.normal.dot(w));
     }
     const Cluster& c = s.clusters[~node];
-    const double absPart = std::sqrt(std::max(0.0, c.area * w.dot(c.normalSpread * w)));
+    const double absPart = std::sqrt(std::max(0.0, c.area * c.normalSpread.quadratic(w)));
     return std::max(0.0, 0.5 * (c.areaNormal.dot(w) + absPart));
 }
 

@@ -30,7 +30,7 @@ double nodeArea(const SolverState& s, int node);
 Vec3 nodeCentroid(const SolverState& s, int node);
 double nodeRadius(const SolverState& s, int node);
 const Rgb& nodeRadiosity(const SolverState& s, int node);
-const Rgb& nodeReflectance(const SolverState& s, int node);
+const Rgbf& nodeReflectance(const SolverState& s, int node);
 
 // The links along which a node gathers.
 std::vector<Link>& nodeLinks(SolverState& s, int node);

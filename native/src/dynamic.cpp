@@ -73,17 +73,17 @@ namespace {
 Rgb pullRadiosity(std::vector<Element>& elements, int e) {
     Element& el = elements[e];
     if (el.leaf()) {
-        el.radiosity = el.emission + el.reflectance * el.irradiance;
+        el.radiosity = el.emission.cast<double>() + el.reflectance.cast<double>() * el.irradiance;
         return el.radiosity;
     }
     Rgb b = Rgb::Zero(), emission = Rgb::Zero();
     for (int c = el.firstChild; c < el.firstChild + 4; ++c) {
         const double w = elements[c].area / el.area;
         b += w * pullRadiosity(elements, c);
-        emission += w * elements[c].emission;
+        emission += w * elements[c].emission.cast<double>();
     }
     elements[e].radiosity = b;
-    elements[e].emission = emission;
+    elements[e].emission = emission.cast<float>();
     return b;
 }
 
@@ -124,7 +124,7 @@ void setFacesEmission(SolverState& s, const std::vector<int>& faces,
                 const double c = l.region->coverage(e.corners, e.numCorners);
                 if (c > 0) emission += c * l.emission;
             }
-            e.emission = emission;
+            e.emission = emission.cast<float>();
         }
     }
     updateEmittedPower(s);

@@ -31,11 +31,11 @@ Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& 
     const Rgb h = above + el.gathered;
     Rgb b;
     if (el.leaf()) {
-        el.irradiance = el.transportScale * h;
+        el.irradiance = el.transportScale.cast<double>() * h;
         if (e < static_cast<int>(add.size())) {
             el.irradiance = (el.irradiance + add[e].cast<double>()).max(0.0);
         }
-        b = el.emission + el.reflectance * el.irradiance;
+        b = el.emission.cast<double>() + el.reflectance.cast<double>() * el.irradiance;
         seen.change = std::max(seen.change, (b - el.radiosity).abs().maxCoeff());
         seen.radiosity = std::max(seen.radiosity, b.maxCoeff());
     } else {
@@ -46,9 +46,9 @@ Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& 
             const Rgb bc = pushPull(elements, add, c, h, seen);
             const double w = elements[c].area / el.area;
             b += w * bc;
-            emission += w * elements[c].emission;
+            emission += w * elements[c].emission.cast<double>();
         }
-        elements[e].emission = emission;
+        elements[e].emission = emission.cast<float>();
     }
     elements[e].radiosity = b;
     return b;

@@ -20,18 +20,18 @@ struct Element {
     Vec3 normal = Vec3::Zero();  // unit
     Vec3 centroid = Vec3::Zero();
     double area = 0;
-    int numCorners = 3;
     int face = 0;         // input face
     int parent = -1;      // -1 for a root
     int firstChild = -1;  // four consecutive children, or -1 for a leaf
-    int level = 0;
-    Rgb reflectance = Rgb::Zero();
-    Rgb emission = Rgb::Zero();        // own emission (leaves) or area mean (interior)
-    Rgb radiosity = Rgb::Zero();       // B: leaves E + rho H; interior the area mean of children
-    Rgb gathered = Rgb::Zero();        // irradiance gathered over this element's own links
-    Rgb irradiance = Rgb::Zero();      // leaves: total incoming (own + ancestors'), radiance units
-    Rgb transportScale = Rgb::Ones();  // leaves: see normalizeTransport()
+    std::uint8_t numCorners = 3;
     bool contact = false;  // another surface stands on or cuts through it (markContacts)
+    std::int16_t level = 0;
+    Rgb radiosity = Rgb::Zero();   // B: leaves E + rho H; interior the area mean of children
+    Rgb gathered = Rgb::Zero();    // irradiance gathered over this element's own links
+    Rgb irradiance = Rgb::Zero();  // leaves: total incoming (own + ancestors'), radiance units
+    Rgbf reflectance = Rgbf::Zero();
+    Rgbf emission = Rgbf::Zero();        // own emission (leaves) or area mean (interior)
+    Rgbf transportScale = Rgbf::Ones();  // leaves: see normalizeTransport()
 
     bool leaf() const { return firstChild < 0; }
 };

@@ -402,7 +402,7 @@ int Reconstruction::locateLeaf(int face, const Vec3& x) const {
 }
 
 Rgb Reconstruction::radiosityAt(int face, const Vec3& x) const {
-    return st_.elements[locateLeaf(face, x)].emission + reflectedAt(face, x);
+    return st_.elements[locateLeaf(face, x)].emission.cast<double>() + reflectedAt(face, x);
 }
 
 Rgb Reconstruction::reflectedAt(int face, const Vec3& x) const {
@@ -435,7 +435,7 @@ Rgb Reconstruction::reflectedAt(int face, const Vec3& x) const {
         best = sum > 0 ? Rgb((lc * b.centre + lp * b.value[k] + lq * b.value[(k + 1) % m]) / sum)
                        : b.centre;
     }
-    return leaf.reflectance * best;
+    return leaf.reflectance.cast<double>() * best;
 }
 
 }  // namespace hirad

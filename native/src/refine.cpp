@@ -245,7 +245,8 @@ LinkError linkError(const SolverState& st, const Element& r, const Link& l) {
     const bool splitR = canSplit(st, r), splitS = canSplit(st, s);
     LinkError e{0.0, kKeep, 0.0};
     if (!splitR && !splitS) return e;
-    const double power = (r.reflectance * s.radiosity).maxCoeff() * l.formFactor * r.area;
+    const double power =
+        (r.reflectance.cast<double>() * s.radiosity).maxCoeff() * l.formFactor * r.area;
     const bool partly = l.visibility > 0 && l.visibility < 1;
     const bool shadow = partly || l.horizon;
     const double shadowErr = shadow ? (r.contact ? power * st.emittedArea / r.area : power) : 0.0;
@@ -297,7 +298,7 @@ LinkError clusterLinkError(const SolverState& st, int r, const Link& l) {
     if (gap <= 0 || st.settings.bfEpsilon == 0) {
         return {std::numeric_limits<double>::infinity(), larger, 0.0};
     }
-    const double bound = (nodeReflectance(st, r) * nodeRadiosity(st, s)).maxCoeff() *
+    const double bound = (nodeReflectance(st, r).cast<double>() * nodeRadiosity(st, s)).maxCoeff() *
                          nodeArea(st, r) * std::min(1.0, nodeArea(st, s) / (M_PI * gap * gap));
     if (isCluster(r) && !flatReceiver(st.clusters[~r])) {
         // A receiving cluster hands the same irradiance to all its patches:
@@ -911,7 +912,7 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     });
     // The emission the incremental correction starts from.
     st.baseEmission.resize(n);
-    for (int e = 0; e < n; ++e) st.baseEmission[e] = st.elements[e].emission.cast<float>();
+    for (int e = 0; e < n; ++e) st.baseEmission[e] = st.elements[e].emission;
     st.emissionChangedFaces.assign(st.scene.numFaces(), 0);
     st.transportAdd.clear();
 }
@@ -937,7 +938,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
     auto classify = [&](auto& self, int e) -> void {
         const Element& el = st.elements[e];
         if (el.leaf()) {
-            delta[e] = el.emission - st.baseEmission[atBase(e)].cast<double>();
+            delta[e] = (el.emission - st.baseEmission[atBase(e)]).cast<double>();
             kind[e] = (delta[e] != 0).any() ? kUniformChange : kNoChange;
             return;
         }

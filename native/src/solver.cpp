@@ -106,9 +106,9 @@ std::unique_ptr<SolverState> buildState(const Scene& scene, const SolverSettings
         for (int k = 0; k < r.numCorners; ++k) e.corners[k] = r.corners[k];
         e.face = r.face;
         updateGeometry(e);
-        e.reflectance = scene.reflectance(r.face);
-        e.emission = scene.emission(r.face);
-        e.radiosity = e.emission;
+        e.reflectance = scene.reflectance(r.face).cast<float>();
+        e.emission = scene.emission(r.face).cast<float>();
+        e.radiosity = e.emission.cast<double>();
         st->faceArea[r.face] += e.area;
         totalArea += e.area;
         st->emittedPower += e.emission.maxCoeff() * e.area;
@@ -152,7 +152,7 @@ std::unique_ptr<SolverState> buildState(const Scene& scene, const SolverSettings
     std::sort(litFaces.begin(), litFaces.end());
     litFaces.erase(std::unique(litFaces.begin(), litFaces.end()), litFaces.end());
     setFacesEmission(*st, litFaces, lights);
-    for (Element& e : st->elements) e.radiosity = e.emission;
+    for (Element& e : st->elements) e.radiosity = e.emission.cast<double>();
     pullClusters(*st);
     return st;
 }
@@ -741,9 +741,9 @@ std::vector<ElementInfo> Solver::elementInfo() const {
         o.centroid = e.centroid;
         o.normal = e.normal;
         o.radiosity = e.radiosity;
-        o.emission = e.emission;
+        o.emission = e.emission.cast<double>();
         o.leaf = e.leaf();
-        o.transportScale = e.transportScale;
+        o.transportScale = e.transportScale.cast<double>();
     }
     return out;
 }

@@ -38,30 +38,51 @@ struct LightRecord {
 // (id >= 0) or a cluster (id < 0: cluster ~id).
 inline bool isCluster(int node) { return node < 0; }
 
+// A symmetric 3 x 3 matrix by its six entries, in float (a cluster's
+// normal spread: a model, to a few digits).
+struct SymmetricMatrix3f {
+    float xx = 0, yy = 0, zz = 0, xy = 0, xz = 0, yz = 0;
+    // += a n n^T
+    void addOuter(double a, const Vec3& n) {
+        xx += float(a * n.x() * n.x()), yy += float(a * n.y() * n.y());
+        zz += float(a * n.z() * n.z()), xy += float(a * n.x() * n.y());
+        xz += float(a * n.x() * n.z()), yz += float(a * n.y() * n.z());
+    }
+    SymmetricMatrix3f& operator+=(const SymmetricMatrix3f& m) {
+        xx += m.xx, yy += m.yy, zz += m.zz, xy += m.xy, xz += m.xz, yz += m.yz;
+        return *this;
+    }
+    // w^T M w
+    double quadratic(const Vec3& w) const {
+        return xx * w.x() * w.x() + yy * w.y() * w.y() + zz * w.z() * w.z() +
+               2 * (xy * w.x() * w.y() + xz * w.x() * w.z() + yz * w.y() * w.z());
+    }
+};
+
 // A cluster of root patches, a node of the cluster hierarchy above the
 // quadtrees (Smits, Arvo, Greenberg 1994; Sillion 1995). It sends and
 // receives as a whole along cluster links: as a source, its patches' power
 // leaves its centroid with the intensity of their projected area; as a
 // receiver, what it gathers is pushed down to every patch under it.
 struct Cluster {
-    Vec3 centroid = Vec3::Zero();    // area-weighted centroid of its patches
-    double radius = 0;               // of a sphere about centroid holding its patches
-    double area = 0;                 // sum of its patches' (one-sided) areas
-    Vec3 areaNormal = Vec3::Zero();  // sum of A_i n_i
-    Eigen::Matrix3d normalSpread = Eigen::Matrix3d::Zero();  // sum of A_i n_i n_i^T
-    double orientationUncertainty = 0;                       // see cluster.h
+    Vec3 centroid = Vec3::Zero();      // area-weighted centroid of its patches
+    double radius = 0;                 // of a sphere about centroid holding its patches
+    double area = 0;                   // sum of its patches' (one-sided) areas
+    Vec3 areaNormal = Vec3::Zero();    // sum of A_i n_i
+    SymmetricMatrix3f normalSpread;    // sum of A_i n_i n_i^T
+    float orientationUncertainty = 0;  // see cluster.h
     // Largest distance of a patch corner from the plane through the centroid
     // along areaNormal (0 for patches of one plane); scene units.
-    double thickness = 0;
+    float thickness = 0;
     // Smallest cosine between a patch's normal and areaNormal: 1 when all its
     // patches face the same way (a small patch facing the other way barely
     // moves areaNormal, but must not receive as the others do).
-    double minNormalCosine = 1;
-    Rgb reflectance = Rgb::Zero();  // the largest of its patches', per channel
-    Rgb radiosity = Rgb::Zero();    // area mean of its patches' radiosity
-    Rgb gathered = Rgb::Zero();     // irradiance gathered over its own links
-    int parent = -1;                // cluster id; -1 for the top cluster
-    int firstChild = 0;             // children: SolverState::clusterChildren[first, first + num)
+    float minNormalCosine = 1;
+    Rgbf reflectance = Rgbf::Zero();  // the largest of its patches', per channel
+    Rgb radiosity = Rgb::Zero();      // area mean of its patches' radiosity
+    Rgb gathered = Rgb::Zero();       // irradiance gathered over its own links
+    int parent = -1;                  // cluster id; -1 for the top cluster
+    int firstChild = 0;               // children: SolverState::clusterChildren[first, first + num)
     int numChildren = 0;
     int firstRoot = 0;  // the root patches under it: SolverState::clusterRoots[first, first + num)
     int numRoots = 0;

@@ -30,7 +30,7 @@ Element square(const Vec3& c, const Vec3& n, double side = 1.0) {
     e.corners[2] = c + h * u + h * v;
     e.corners[3] = c - h * u + h * v;
     updateGeometry(e);
-    e.reflectance = Rgb::Constant(0.5);
+    e.reflectance = Rgbf::Constant(0.5f);
     return e;
 }
 

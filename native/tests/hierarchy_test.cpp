@@ -96,8 +96,8 @@ TEST(Subdivide, ChildrenInheritMaterial) {
     Element root = triangle();
     root.face = 7;
     root.level = 2;
-    root.reflectance = Rgb(0.1, 0.2, 0.3);
-    root.emission = Rgb(4, 5, 6);
+    root.reflectance = Rgbf(0.1f, 0.2f, 0.3f);
+    root.emission = Rgbf(4, 5, 6);
     std::vector<Element> elements = {root};
     subdivide(elements, 0);
     for (int k = 1; k <= 4; ++k) {

@@ -45,7 +45,7 @@ std::unique_ptr<SolverState> makeState(const Scene& scene) {
         e.numCorners = r.numCorners;
         for (int k = 0; k < r.numCorners; ++k) e.corners[k] = r.corners[k];
         e.face = r.face;
-        e.reflectance = scene.reflectance(r.face);
+        e.reflectance = scene.reflectance(r.face).cast<float>();
         updateGeometry(e);
         st->elements.push_back(e);
         triangles.push_back({r.corners[0], r.corners[1], r.corners[2]});

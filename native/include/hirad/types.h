@@ -16,6 +16,9 @@ using Vec2 = Eigen::Vector2d;
 // Radiometric triple (RGB). Units are radiance, W sr^-1 m^-2, the units of
 // Blender's Emission shader (color x strength).
 using Rgb = Eigen::Array3d;
+// The same in float, for what is stored per element and only read back
+// (reflectance, emission, scale factors): the sums stay in double.
+using Rgbf = Eigen::Array3f;
 
 // Thrown for input that fails validation (bad values, shapes, indices,
 // settings). The message names the offending face, vertex or setting.
