@@ -119,6 +119,7 @@ void buildClusters(SolverState& s) {
         cl.areaNormal = Vec3::Zero();
         cl.normalSpread = SymmetricMatrix3f();
         cl.reflectance = Rgbf::Zero();
+        cl.contact = false;
         for (int k = cl.firstChild; k < cl.firstChild + cl.numChildren; ++k) {
             const int child = s.clusterChildren[k];
             if (isCluster(child)) {
@@ -128,6 +129,7 @@ void buildClusters(SolverState& s) {
                 cl.areaNormal += cc.areaNormal;
                 cl.normalSpread += cc.normalSpread;
                 cl.reflectance = cl.reflectance.max(cc.reflectance);
+                cl.contact = cl.contact || cc.contact;
             } else {
                 const Element& e = s.elements[child];
                 cl.area += e.area;
@@ -135,6 +137,7 @@ void buildClusters(SolverState& s) {
                 cl.areaNormal += e.area * e.normal;
                 cl.normalSpread.addOuter(e.area, e.normal);
                 cl.reflectance = cl.reflectance.max(e.reflectance);
+                cl.contact = cl.contact || e.contact;
             }
         }
         cl.centroid = cl.area > 0 ? Vec3(cl.centroid / cl.area) : Vec3::Zero();

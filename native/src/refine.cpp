@@ -273,10 +273,12 @@ LinkError linkError(const SolverState& st, const Element& r, const Link& l) {
 constexpr double kFlatReceiver = 0.05;
 
 // Whether a cluster may receive light as a whole: every patch faces within
-// about 18 degrees of its mean normal, and they lie in one plane to within
-// kFlatReceiver of its radius.
+// about 18 degrees of its mean normal, they lie in one plane to within
+// kFlatReceiver of its radius, and no other surface stands on or cuts
+// through any of them (one visibility for a box's top in and out of the box
+// that crosses it lit the part inside).
 bool flatReceiver(const Cluster& c) {
-    return c.minNormalCosine >= 0.95 && c.thickness <= kFlatReceiver * c.radius;
+    return c.minNormalCosine >= 0.95 && c.thickness <= kFlatReceiver * c.radius && !c.contact;
 }
 
 // The oracle for a link with a cluster at either end. Its transfer is

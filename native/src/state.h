@@ -86,6 +86,8 @@ struct Cluster {
     int numChildren = 0;
     int firstRoot = 0;  // the root patches under it: SolverState::clusterRoots[first, first + num)
     int numRoots = 0;
+    // Some patch under it touches or crosses another surface (Element::contact).
+    bool contact = false;
 };
 
 // Values of SolverState::refineSource.

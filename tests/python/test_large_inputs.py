@@ -11,9 +11,9 @@ this two-core machine when quiet (the whole file 80 s), about twice that when it
 HIRAD_LARGE_FACES=1000000 runs the issue's million faces: 279 s quiet (541 s shared),
 2.4 GB peak.
 
-Two solver problems are written down as strict xfails, both with clustering only: some
-light reaches faces hidden inside another box, and is lost with it; a face nearly touching
-another gets too much.
+Two solver problems are written down as strict xfails, both with clustering only, in the
+room with intersecting boxes: a face hidden inside a box gets some light from a floor patch
+half inside it, and at 1,824 faces 5% of the power is lost (on the room's walls).
 """
 import ctypes
 import os
@@ -389,21 +389,28 @@ def furnished():
 
 
 CLUSTERED_LEAK = (
-    "clustered: faces hidden inside another box get light (B's top inside C up to 0.24, "
-    "unclustered 0: max hidden B / mean visible B 0.145 against 0.0093) and the faces just "
-    "above them too little (C's top 0.18, unclustered 0.50). A coplanar receiving cluster "
-    "shares one visibility among patches in and out of the box; splitting receiving "
-    "clusters at shadow edges brought it to 0.023 but broke the large furnace (11%)")
+    "clustered: max hidden B / mean visible B 0.0216 (unclustered 0.0093), on B's bottom "
+    "inside A: the floor patch under it, half inside A, is lit on average by cluster links "
+    "whose one visibility its parts in and out of A share. Splitting such contact patches "
+    "under partly blocked cluster links gave 0.0143 but made the instanced chairs differ "
+    "by 12.9% (test_instanced_chairs_are_symmetric); splitting the source cluster instead "
+    "gave 0.0122 for 3 times the links on bench_scale's 10k-face room")
+
+
+CLUSTERED_LOSS = (
+    "clustered, 1,824 faces: absorbed / emitted 0.949 (unclustered 0.989, with 22 times "
+    "the links). The shortfall is on the room's walls (0.808 of the emitted power against "
+    "0.845), the lit wall most (0.097 against 0.113); the boxes and their hidden faces "
+    "absorb what they do unclustered. Not diagnosed further")
 
 
 @pytest.mark.parametrize("n, clustering", [(8, False), (8, True), pytest.param(
-    16, True, marks=pytest.mark.xfail(strict=True, reason=CLUSTERED_LEAK +
-                                      "; 5% of the power lost at 1,824 faces"))])
+    16, True, marks=pytest.mark.xfail(strict=True, reason=CLUSTERED_LOSS))])
 def test_intersecting_boxes_balance_energy(furnished, n, clustering):
     # Nothing escapes the room and no lit face sees the back of another (only the hidden
     # ones do), so the absorbed power is the emitted power. Measured, absorbed / emitted:
-    # walls 8 x 8 (672 faces) unclustered 0.9874, clustered 0.9776; 16 x 16 (1,824 faces)
-    # unclustered 0.989 (16 s, not run), clustered 0.950.
+    # walls 8 x 8 (672 faces) unclustered 0.9874, clustered 0.9797; 16 x 16 (1,824 faces)
+    # unclustered 0.989 (16 s, not run), clustered 0.949.
     if n == 8:
         scene, rho, e, hidden, solver = furnished("boxes", clustering)
     else:
@@ -424,9 +431,13 @@ def test_hidden_faces_stay_dark(furnished, room, clustering):
     # A face inside another box, or lying on the floor facing it, sees only the backs of
     # faces: B = 0, but for light from elements that straddle the box's walls. Measured,
     # max hidden B / mean visible B of the furniture: boxes unclustered 0.0093, clustered
-    # 0.145; chairs unclustered 0.0069, clustered 0.0142. (Chairs clustered, before a
-    # receiving cluster's patches had to all face its way in one plane: 2.52, a leg's top
-    # inside the seat got the seat top's radiosity, the legs' bottoms the floor's.)
+    # 0.0216; chairs unclustered 0.0069, clustered 0.0143. Clustered, before:
+    # - a receiving cluster's patches had to all face its way in one plane: chairs 2.52 (a
+    #   leg's top inside the seat got the seat top's radiosity, the legs' bottoms the
+    #   floor's);
+    # - a cluster holding a patch that another surface stands on or cuts through
+    #   (Element::contact) could receive as a whole: boxes 0.145 (one visibility for B's top
+    #   in and out of C).
     scene, _, _, hidden, solver = furnished(room, clustering)
     b = solver.face_radiosity()[:, 0]
     furniture = np.arange(len(b)) >= scene.mesh_range(1)["first_face"]
