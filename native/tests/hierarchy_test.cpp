@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 namespace hirad {
@@ -106,6 +107,30 @@ TEST(Subdivide, ChildrenInheritMaterial) {
         EXPECT_TRUE((elements[k].reflectance == root.reflectance).all());
         EXPECT_TRUE((elements[k].emission == root.emission).all());
     }
+}
+
+// The link's 16-bit numbers (hierarchy.h): a visibility of k rays out of n
+// comes back within half a step of 1/65535, with 0 and 1 exact (the oracle
+// tells partly blocked links by 0 < V < 1); a variation within half an ulp
+// of IEEE half precision (2^-11 relative), and infinity stays infinite.
+TEST(LinkStorage, SixteenBitNumbersKeepWhatTheyHold) {
+    EXPECT_EQ(float(Fraction16(0.0f)), 0.0f);
+    EXPECT_EQ(float(Fraction16(1.0f)), 1.0f);
+    for (int n : {1, 3, 16, 1000, 1024}) {
+        for (int k = 0; k <= n; ++k) {
+            const float v = float(k) / float(n);
+            const float back = Fraction16(v);
+            EXPECT_LE(std::abs(back - v), 0.5f / 65535.0f + 1e-7f) << k << "/" << n;
+            EXPECT_EQ(back > 0 && back<1, k> 0 && k < n) << k << "/" << n;
+        }
+    }
+    for (float v : {1e-3f, 0.1f, 0.25f, 1.0f, 3.7f, 250.0f}) {
+        EXPECT_NEAR(float(Float16(v)), v, v * std::ldexp(1.0f, -11)) << v;
+    }
+    EXPECT_TRUE(std::isinf(float(Float16(std::numeric_limits<float>::infinity()))));
+    Link l;
+    EXPECT_EQ(float(l.visibility), 1.0f);
+    EXPECT_EQ(float(l.receiverVariation), 0.0f);
 }
 
 TEST(ElementPoint, MapsTheUnitSquareOntoTheElement) {
