@@ -10,7 +10,7 @@ measured at. The large furnace runs at HIRAD_LARGE_FACES faces, default 200,000:
 this two-core machine when quiet (the whole file 80 s), about twice that when it is shared;
 its solve took 22-26 s on 2026-12-18 (compact links and elements, quiet).
 HIRAD_LARGE_FACES=1000000 runs the issue's million faces: 279 s quiet (541 s shared),
-2.4 GB peak.
+2.4 GB peak; on 2026-12-18 solved in 139 s, 2.24 GB peak (elements 633 MB, links 437 MB).
 
 Two solver problems are written down as strict xfails, both with clustering only, in the
 room with intersecting boxes: a face hidden inside a box gets some light from a floor patch
@@ -119,7 +119,8 @@ def test_large_furnace():
     # B / (E / (1 - rho)) per face, area mean: 100k faces [0.958, 1.044], 0.9993, in 22 s
     # (2.3M links); 200k [0.951, 1.049], 1.0003, in 47 s (4.0M links; on 2026-12-18 walls
     # [0.9528, 1.0475], cubes [0.9643, 1.0384], 0.99967, in 22-26 s); 1M [0.941, 1.041],
-    # 1.0003, in 279 s (18M links). A gridded unit cube alone, no cubes in it: 100k
+    # 1.0003, in 279 s (18M links; on 2026-12-18 walls [0.9399, 1.0404], cubes [0.9652,
+    # 1.0388], 0.99847, in 139 s). A gridded unit cube alone, no cubes in it: 100k
     # [0.988, 1.008], 1M [0.991, 1.006].
     t = time.perf_counter()
     scene, walls = furnace_room(LARGE_FACES)
