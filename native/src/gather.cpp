@@ -24,11 +24,12 @@ struct SweepChange {
 };
 
 // Returns the element's new radiosity; records in `seen` the leaves below it.
-// add: SolverState::transportAdd.
-Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& add, int e,
-             const Rgb& above, SweepChange& seen) {
+// add: SolverState::transportAdd; gathered: per element, the irradiance
+// gathered over its own links this sweep.
+Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& add,
+             const Rgb* gathered, int e, const Rgb& above, SweepChange& seen) {
     Element& el = elements[e];
-    const Rgb h = above + el.gathered;
+    const Rgb h = above + gathered[e];
     Rgb b;
     if (el.leaf()) {
         el.irradiance = el.transportScale.cast<double>() * h;
@@ -43,7 +44,7 @@ Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& 
         Rgb emission = Rgb::Zero();
         const int first = el.firstChild;
         for (int c = first; c < first + 4; ++c) {
-            const Rgb bc = pushPull(elements, add, c, h, seen);
+            const Rgb bc = pushPull(elements, add, gathered, c, h, seen);
             const double w = elements[c].area / el.area;
             b += w * bc;
             emission += w * elements[c].emission.cast<double>();
@@ -103,26 +104,30 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
         buildGatherLinks(st, arena);
     }
     std::vector<SweepChange> change(st.numRoots);
-    // The sources' radiosities side by side: the links read them in no
-    // particular order, and whole elements would crowd them out of cache.
+    // The sources' radiosities side by side, in float: the links read them
+    // in no particular order, and whole elements (or doubles) would crowd
+    // them out of cache. Each product F V B is summed in double.
     // b[e] is element e's, b[~c] = b[-1 - c] cluster c's.
-    thread_local std::vector<Rgb> radiosity;
+    thread_local std::vector<Rgbf> radiosity;
     radiosity.resize(nc + n);
-    Rgb* b = radiosity.data() + nc;
+    Rgbf* b = radiosity.data() + nc;
     auto gather = [&st, b](int i) {
         Rgb g = Rgb::Zero();
         const SolverState::GatherLink* l = st.gatherLinks.data() + st.gatherStart[i];
         const SolverState::GatherLink* end = st.gatherLinks.data() + st.gatherStart[i + 1];
-        for (; l != end; ++l) g += double(l->weight) * b[l->source];
+        for (; l != end; ++l) g += (l->weight * b[l->source]).cast<double>();
         return g;
     };
-    // What each cluster pushes down to the patches under it: its own and its
-    // ancestors' gathered irradiance.
+    // What each element, then each cluster, gathers over its own links, and
+    // what each cluster pushes down to the patches under it: its own and its
+    // ancestors' gathered irradiance. (A thread_local is each thread's own:
+    // the workers below must reach the caller's through a reference.)
+    thread_local std::vector<Rgb> gatheredStore;
+    std::vector<Rgb>& gathered = gatheredStore;
+    gathered.resize(n + nc);
     std::vector<Rgb> above(nc);
     // Per position of clusterRoots: the root's power A * B after the push,
     // then its prefix sums (a cluster's roots are one range of them).
-    // (A thread_local is each thread's own: the workers below must reach the
-    // caller's through a reference.)
     thread_local std::vector<Rgb> rootPowerStore;
     std::vector<Rgb>& rootPower = rootPowerStore;
     rootPower.assign(nc > 0 ? st.clusterRoots.size() + 1 : 0, Rgb::Zero());
@@ -141,36 +146,31 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
                  [&](const tbb::blocked_range<int>& range) {
                      for (int i = range.begin(); i < range.end(); ++i) {
                          if (i < n) {
-                             b[i] = st.elements[i].radiosity;
+                             b[i] = st.elements[i].radiosity.cast<float>();
                          } else {
-                             b[~(i - n)] = st.clusters[i - n].radiosity;
+                             b[~(i - n)] = st.clusters[i - n].radiosity.cast<float>();
                          }
                      }
                  });
         forRange(tbb::blocked_range<int>(0, n + nc, 256),
                  [&](const tbb::blocked_range<int>& range) {
-                     for (int i = range.begin(); i < range.end(); ++i) {
-                         if (i < n) {
-                             st.elements[i].gathered = gather(i);
-                         } else {
-                             st.clusters[i - n].gathered = gather(i);
-                         }
-                     }
+                     for (int i = range.begin(); i < range.end(); ++i) gathered[i] = gather(i);
                  });
         for (int c = 0; c < nc; ++c) {
             const int p = st.clusters[c].parent;
-            above[c] = (p >= 0 ? above[p] : Rgb::Zero()) + st.clusters[c].gathered;
+            above[c] = (p >= 0 ? above[p] : Rgb::Zero()) + gathered[n + c];
         }
-        forRange(
-            tbb::blocked_range<int>(0, st.numRoots, 16), [&](const tbb::blocked_range<int>& range) {
-                for (int root = range.begin(); root < range.end(); ++root) {
-                    const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
-                    const Rgb br = pushPull(st.elements, st.transportAdd, root, h, change[root]);
-                    if (nc > 0) {
-                        rootPower[st.rootPosition[root] + 1] = st.elements[root].area * br;
-                    }
-                }
-            });
+        forRange(tbb::blocked_range<int>(0, st.numRoots, 16),
+                 [&](const tbb::blocked_range<int>& range) {
+                     for (int root = range.begin(); root < range.end(); ++root) {
+                         const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
+                         const Rgb br = pushPull(st.elements, st.transportAdd, gathered.data(),
+                                                 root, h, change[root]);
+                         if (nc > 0) {
+                             rootPower[st.rootPosition[root] + 1] = st.elements[root].area * br;
+                         }
+                     }
+                 });
         if (nc > 0) {
             // Cluster radiosity: the area mean of its roots'.
             for (size_t k = 1; k < rootPower.size(); ++k) rootPower[k] += rootPower[k - 1];

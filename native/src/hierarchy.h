@@ -27,7 +27,6 @@ struct Element {
     bool contact = false;  // another surface stands on or cuts through it (markContacts)
     std::int16_t level = 0;
     Rgb radiosity = Rgb::Zero();   // B: leaves E + rho H; interior the area mean of children
-    Rgb gathered = Rgb::Zero();    // irradiance gathered over this element's own links
     Rgb irradiance = Rgb::Zero();  // leaves: total incoming (own + ancestors'), radiance units
     Rgbf reflectance = Rgbf::Zero();
     Rgbf emission = Rgbf::Zero();        // own emission (leaves) or area mean (interior)

@@ -80,7 +80,6 @@ struct Cluster {
     float minNormalCosine = 1;
     Rgbf reflectance = Rgbf::Zero();  // the largest of its patches', per channel
     Rgb radiosity = Rgb::Zero();      // area mean of its patches' radiosity
-    Rgb gathered = Rgb::Zero();       // irradiance gathered over its own links
     int parent = -1;                  // cluster id; -1 for the top cluster
     int firstChild = 0;               // children: SolverState::clusterChildren[first, first + num)
     int numChildren = 0;
