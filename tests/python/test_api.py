@@ -53,13 +53,14 @@ def test_stats_memory(room):
     # A link is its source id, its form factor, three 16-bit numbers and two flags
     # (hierarchy.h's Link: 16 bytes), plus its copy for the sweeps, source and F * V
     # (state.h's GatherLink: 8 bytes); an element holds its corners, normal and
-    # centroid (6 x 3 doubles) and six RGB triples at least. The process's peak resident
-    # set holds them both.
+    # centroid (6 x 3 doubles), three RGB triples in double (radiosity, irradiance) and
+    # three in float (reflectance, emission, transport scale) at least. The process's peak
+    # resident set holds them both.
     s = builders.solve(room, min_area=1e-3)
     st = s.stats()
     # After a solve the lists hold no slack: exactly a Link and a GatherLink per link.
     assert st["bytes_per_link"] == 16.0 + 8.0
-    assert st["bytes_per_element"] >= 8 * (6 * 3 + 6 * 3)
+    assert st["bytes_per_element"] >= 8 * (6 * 3 + 3 * 3) + 4 * 3 * 3
     assert st["link_bytes"] == pytest.approx(st["bytes_per_link"] * st["links"])
     assert st["element_bytes"] == pytest.approx(st["bytes_per_element"] * st["elements"])
     assert st["peak_memory_bytes"] >= st["element_bytes"] + st["link_bytes"]
