@@ -281,6 +281,14 @@ bool flatReceiver(const Cluster& c) {
     return c.minNormalCosine >= 0.95 && c.thickness <= kFlatReceiver * c.radius && !c.contact;
 }
 
+// How much more a partly blocked cluster link to a contact patch counts in
+// the oracle. Measured on test_large_inputs' intersecting boxes and chairs
+// and bench_scale's 10k room, max hidden B / mean visible B (boxes, chairs)
+// and links: 1 (no boost) 0.0216, 0.0143, 775k; 4: 0.0130, 0.0118, 778k;
+// 16: 0.0122, 0.0107, 819k; 64: 0.0122, 0.0082, 862k; unbounded, as patch
+// links' emitted area / patch area: 0.0122, 0.0082, 2.45M (2.6 x the time).
+constexpr double kContactClusterBoost = 16;
+
 // The oracle for a link with a cluster at either end. Its transfer is
 // bounded by rho_r * B_s * A_r * min(1, A_s / (pi g^2)), g the gap between
 // the two bounding spheres (every cosine taken as 1), and its uncertainty is
@@ -314,6 +322,16 @@ LinkError clusterLinkError(const SolverState& st, int r, const Link& l) {
     const bool shadow = (l.visibility > 0 && l.visibility < 1) || l.horizon;
     const double u =
         shadow ? 1.0 : std::min(1.0, double(std::max(l.receiverVariation, l.sourceVariation)));
+    if (shadow && splitR && !isCluster(r) && st.elements[r].contact) {
+        // A patch that another surface stands on or cuts through, partly
+        // seen: the shadow's edge is likely the contact line across it (a
+        // floor patch half inside a box, whose inside must stay dark). Its
+        // links refine further, toward the larger end as any, so the
+        // source keeps its accuracy (splitting the patch first starved the
+        // source's refinement: instanced chairs 12.9% apart).
+        const double error = bound * u * kContactClusterBoost;
+        return {error, larger, larger == kSplitReceiver ? error : 0.0};
+    }
     return {bound * u, larger, 0.0};
 }
 

@@ -12,9 +12,9 @@ its solve took 22-26 s on 2026-12-18 (compact links and elements, quiet).
 HIRAD_LARGE_FACES=1000000 runs the issue's million faces: 279 s quiet (541 s shared),
 2.4 GB peak; on 2026-12-18 solved in 139 s, 2.24 GB peak (elements 633 MB, links 437 MB).
 
-Two solver problems are written down as strict xfails, both with clustering only, in the
-room with intersecting boxes: a face hidden inside a box gets some light from a floor patch
-half inside it, and at 1,824 faces 5% of the power is lost (on the room's walls).
+One solver problem is written down as a strict xfail, with clustering only: in the room
+with intersecting boxes at 1,824 faces, 5% of the power is lost (on the room's walls, not
+in the boxes).
 """
 import ctypes
 import os
@@ -391,19 +391,10 @@ def furnished():
     return get
 
 
-CLUSTERED_LEAK = (
-    "clustered: max hidden B / mean visible B 0.0216 (unclustered 0.0093), on B's bottom "
-    "inside A: the floor patch under it, half inside A, is lit on average by cluster links "
-    "whose one visibility its parts in and out of A share. Splitting such contact patches "
-    "under partly blocked cluster links gave 0.0143 but made the instanced chairs differ "
-    "by 12.9% (test_instanced_chairs_are_symmetric); splitting the source cluster instead "
-    "gave 0.0122 for 3 times the links on bench_scale's 10k-face room")
-
-
 CLUSTERED_LOSS = (
-    "clustered, 1,824 faces: absorbed / emitted 0.949 (unclustered 0.989, with 22 times "
-    "the links). The shortfall is on the room's walls (0.808 of the emitted power against "
-    "0.845), the lit wall most (0.097 against 0.113); the boxes and their hidden faces "
+    "clustered, 1,824 faces: absorbed / emitted 0.948 (unclustered 0.989, with 22 times "
+    "the links). The shortfall is on the room's walls (0.807 of the emitted power against "
+    "0.845), the lit wall most (0.098 against 0.113); the boxes and their hidden faces "
     "absorb what they do unclustered. Not diagnosed further")
 
 
@@ -412,8 +403,8 @@ CLUSTERED_LOSS = (
 def test_intersecting_boxes_balance_energy(furnished, n, clustering):
     # Nothing escapes the room and no lit face sees the back of another (only the hidden
     # ones do), so the absorbed power is the emitted power. Measured, absorbed / emitted:
-    # walls 8 x 8 (672 faces) unclustered 0.9874, clustered 0.9797; 16 x 16 (1,824 faces)
-    # unclustered 0.989 (16 s, not run), clustered 0.949.
+    # walls 8 x 8 (672 faces) unclustered 0.9874, clustered 0.9786; 16 x 16 (1,824 faces)
+    # unclustered 0.989 (16 s, not run), clustered 0.9475.
     if n == 8:
         scene, rho, e, hidden, solver = furnished("boxes", clustering)
     else:
@@ -428,19 +419,21 @@ def test_intersecting_boxes_balance_energy(furnished, n, clustering):
 
 
 @pytest.mark.parametrize("room, clustering", [
-    ("boxes", False), ("chairs", False), ("chairs", True),
-    pytest.param("boxes", True, marks=pytest.mark.xfail(strict=True, reason=CLUSTERED_LEAK))])
+    ("boxes", False), ("chairs", False), ("boxes", True), ("chairs", True)])
 def test_hidden_faces_stay_dark(furnished, room, clustering):
     # A face inside another box, or lying on the floor facing it, sees only the backs of
     # faces: B = 0, but for light from elements that straddle the box's walls. Measured,
     # max hidden B / mean visible B of the furniture: boxes unclustered 0.0093, clustered
-    # 0.0216; chairs unclustered 0.0069, clustered 0.0143. Clustered, before:
+    # 0.0122; chairs unclustered 0.0069, clustered 0.0107. Clustered, before:
     # - a receiving cluster's patches had to all face its way in one plane: chairs 2.52 (a
     #   leg's top inside the seat got the seat top's radiosity, the legs' bottoms the
     #   floor's);
     # - a cluster holding a patch that another surface stands on or cuts through
     #   (Element::contact) could receive as a whole: boxes 0.145 (one visibility for B's top
-    #   in and out of C).
+    #   in and out of C);
+    # - a partly blocked cluster link to such a patch refined as any other (refine.cpp,
+    #   kContactClusterBoost): boxes 0.0216 (the floor patch under B's bottom, half inside
+    #   A, lit on average), chairs 0.0143.
     scene, _, _, hidden, solver = furnished(room, clustering)
     b = solver.face_radiosity()[:, 0]
     furniture = np.arange(len(b)) >= scene.mesh_range(1)["first_face"]
@@ -576,8 +569,9 @@ def chairs_room():
 @pytest.mark.parametrize("clustering", [False, True])
 def test_instanced_chairs_are_symmetric(furnished, clustering):
     # 528 faces. Relative L2 over the visible faces of each instance against instance 0,
-    # measured: unclustered 0.5-0.9% (visibility jitter), clustered 1.2-2.5% (its hierarchy
-    # is not symmetric); clustered against unclustered over the chairs: 2.3%.
+    # measured: unclustered 0.5-0.9% (visibility jitter), clustered 0.7-1.3% (its hierarchy
+    # is not symmetric; 1.2-2.5% before kContactClusterBoost); clustered against unclustered
+    # over the chairs: 2.3%.
     scene, _, first, hidden, solver = furnished("chairs", clustering)
     n = first[1] - first[0]
     b = solver.face_radiosity()
