@@ -123,6 +123,7 @@ TEST(ClusterTest, GeometryAndRootRangesAddUp) {
     for (int i = 0; i < 40; ++i) {
         roots.push_back(
             square(Vec3(i % 7, i / 7, 0.1 * i), Vec3(0, 0, i % 2 ? 1 : -1), 0.5 + 0.01 * i));
+        roots.back().contact = i % 9 == 4;  // something stands on it
     }
     auto state = stateOf(roots);
     SolverState& s = *state;
@@ -144,6 +145,13 @@ TEST(ClusterTest, GeometryAndRootRangesAddUp) {
             }
         }
         EXPECT_NEAR(area, cl.area, 1e-9) << "cluster " << c;
+        // A cluster is in contact when any of its patches is (it may then
+        // not receive as a whole).
+        bool contact = false;
+        for (int k = cl.firstRoot; k < cl.firstRoot + cl.numRoots; ++k) {
+            contact = contact || s.elements[s.clusterRoots[k]].contact;
+        }
+        EXPECT_EQ(cl.contact, contact) << "cluster " << c;
         EXPECT_NEAR(s.clusterRootArea[cl.firstRoot + cl.numRoots] - s.clusterRootArea[cl.firstRoot],
                     cl.area, 1e-9);
     }
