@@ -765,10 +765,6 @@ Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius
     return sum;
 }
 
-}  // namespace
-
-namespace {
-
 // What link l brings to `leaf` with the leaf's own mean form factor fLeaf,
 // visibility left out. A coarse source's mean radiosity is right on average
 // but not for every receiver: the point kernel from the leaf weights the
@@ -804,58 +800,44 @@ Rgb exactFrom(const SolverState& st, const Element& leaf, const Link& l, double 
     return wsum > 0 ? Rgb(fLeaf / wsum * t) : Rgb(fLeaf * src.radiosity);
 }
 
-// What the patch links along leaf li's chain (its own and its ancestors')
-// whose source take(source) accepts bring for the source values value(e):
-// `hierarchical` with the links' form factors, `exact` at the leaf's
-// resolution, exactOf(link, f) with f the leaf's own mean form factor (the
-// link's where the kernel hardly varies across the receiver, else
-// leafFactor(leaf, source)). Visibility included. Link lists of the nodes
-// that visit(node) rejects are skipped. Returns the leaf's root patch.
-// Cluster links are left to the caller.
-template <class Value, class Take, class LeafFactor, class ExactOf, class Visit>
-int leafChainLight(const SolverState& st, int li, const Value& value, const Take& take,
-                   const LeafFactor& leafFactor, const ExactOf& exactOf, const Visit& visit,
-                   Rgb& hierarchical, Rgb& exact) {
+// What the links along leaf li's chain (its own, its ancestors' and the
+// clusters' above its root) bring. Patch links whose source take(source)
+// accepts add, for the source values value(e), to `hierarchical` with the
+// links' form factors and to `exact` at the leaf's resolution: exactOf(link,
+// f) with f the leaf's own mean form factor (the link's where the kernel
+// hardly varies across the receiver, else leafFactor(leaf, source)).
+// Visibility included. Cluster-source links, and all the clusters' links, go
+// to onCluster(link). Link lists of the nodes that visit(node) rejects are
+// skipped.
+template <class Value, class Take, class LeafFactor, class ExactOf, class Visit, class OnCluster>
+void leafChainLight(const SolverState& st, int li, const Value& value, const Take& take,
+                    const LeafFactor& leafFactor, const ExactOf& exactOf, const Visit& visit,
+                    const OnCluster& onCluster, Rgb& hierarchical, Rgb& exact) {
     const Element& leaf = st.elements[li];
-    if (visit(li)) {
-        for (const Link& l : st.links[li]) {
-            if (isCluster(l.source) || !take(l.source)) continue;
-            hierarchical += double(l.formFactor) * l.visibility * value(l.source);
-            exact += double(l.visibility) * exactOf(l, double(l.formFactor));
-        }
-    }
     int root = li;
-    for (int a = leaf.parent; a >= 0; a = st.elements[a].parent) {
+    for (int a = li; a >= 0; a = st.elements[a].parent) {
         root = a;
         if (!visit(a)) continue;
         for (const Link& l : st.links[a]) {
-            if (isCluster(l.source) || !take(l.source)) continue;
+            if (isCluster(l.source)) {
+                onCluster(l);
+                continue;
+            }
+            if (!take(l.source)) continue;
             hierarchical += double(l.formFactor) * l.visibility * value(l.source);
-            // Where the kernel hardly varies across the ancestor its mean is
-            // the leaf's too: skip the evaluation.
-            const double f = l.receiverVariation < kSmoothKernelVariation
+            // The leaf's own links are at its resolution; where the kernel
+            // hardly varies across an ancestor, its mean is the leaf's too:
+            // skip the evaluation.
+            const double f = a == li || l.receiverVariation < kSmoothKernelVariation
                                  ? double(l.formFactor)
                                  : leafFactor(leaf, st.elements[l.source]);
             exact += double(l.visibility) * exactOf(l, f);
         }
     }
-    return root;
-}
-
-// Calls f(link) for the cluster-source links along leaf li's chain: its own
-// and its ancestors' (up to `root`), then those of the clusters above root,
-// skipping the lists of the nodes that visit(node) rejects.
-template <class Visit, class F>
-void forChainClusterLinks(const SolverState& st, int li, int root, const Visit& visit, const F& f) {
-    for (int a = li; a >= 0; a = st.elements[a].parent) {
-        if (!visit(a)) continue;
-        for (const Link& l : st.links[a]) {
-            if (isCluster(l.source)) f(l);
-        }
-    }
+    if (st.rootCluster.empty()) return;
     for (int c = st.rootCluster[root]; c >= 0; c = st.clusters[c].parent) {
         if (!visit(~c)) continue;
-        for (const Link& l : st.clusterLinks[c]) f(l);
+        for (const Link& l : st.clusterLinks[c]) onCluster(l);
     }
 }
 
@@ -893,33 +875,29 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                 closure += double(l.visibility) * f;
                 return exactFrom(st, leaf, l, f);
             };
-            const int root = leafChainLight(st, li, radiosity, every, meanFormFactor, exactOf,
-                                            every, hierarchical, exact);
-            if (!st.rootCluster.empty()) {
-                // A cluster's light at the leaf's own point and normal: a
-                // receiving cluster gives all its patches the same
-                // irradiance, whichever way they face, and a source
-                // cluster's projected-area model is only right from afar.
-                const double leafRadius = nodeRadius(st, li);
-                // How far off a part of a cluster may be taken, per part: a
-                // small fraction of what the leaf received last.
-                const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
-                auto fromCluster = [&](const Link& l) {
-                    const Rgb b = nodeRadiosity(st, l.source);
-                    hierarchical += double(l.formFactor) * l.visibility * b;
-                    const Rgb light =
-                        double(l.visibility) *
-                        clusterLightAt(st, leaf, leafRadius, budget, l.source, radiosity, every);
-                    exact += light;
-                    // Its form factor at the leaf, as the light says (the
-                    // link's own, the projected-area model's, may be well
-                    // above it).
-                    int c = 0;
-                    b.maxCoeff(&c);
-                    closure += b[c] > 0 ? light[c] / b[c] : double(l.visibility) * l.formFactor;
-                };
-                forChainClusterLinks(st, li, root, every, fromCluster);
-            }
+            // A cluster's light at the leaf's own point and normal: a
+            // receiving cluster gives all its patches the same irradiance,
+            // whichever way they face, and a source cluster's projected-area
+            // model is only right from afar.
+            const double leafRadius = st.rootCluster.empty() ? 0.0 : nodeRadius(st, li);
+            // How far off a part of a cluster may be taken, per part: a
+            // small fraction of what the leaf received last.
+            const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
+            auto fromCluster = [&](const Link& l) {
+                const Rgb b = nodeRadiosity(st, l.source);
+                hierarchical += double(l.formFactor) * l.visibility * b;
+                const Rgb light =
+                    double(l.visibility) *
+                    clusterLightAt(st, leaf, leafRadius, budget, l.source, radiosity, every);
+                exact += light;
+                // Its form factor at the leaf, as the light says (the link's
+                // own, the projected-area model's, may be well above it).
+                int c = 0;
+                b.maxCoeff(&c);
+                closure += b[c] > 0 ? light[c] / b[c] : double(l.visibility) * l.formFactor;
+            };
+            leafChainLight(st, li, radiosity, every, meanFormFactor, exactOf, every, fromCluster,
+                           hierarchical, exact);
             // More than the whole hemisphere: a shadow the coarse links'
             // rays missed (an ancestor's link to a floor that a block right
             // under this leaf hides) counts a surface twice. Scale it back.
@@ -1127,21 +1105,17 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                     }
                     return wsum > 0 ? Rgb(f / wsum * t) : Rgb(f * change(src));
                 };
-                const int root = leafChainLight(st, li, change, nodeActive, leafFactor, exactOf,
-                                                visit, hierarchical, exact);
-                if (nc > 0) {
-                    // Cluster links from clusters holding a change, at the
-                    // leaf (as normalizeTransport evaluates them).
-                    const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
-                    auto fromCluster = [&](const Link& l) {
-                        if (!nodeActive(l.source)) return;
-                        hierarchical += double(l.formFactor) * l.visibility * nodeDelta(l.source);
-                        exact +=
-                            double(l.visibility) * clusterLightAt(st, leaf, leafRadius, budget,
-                                                                  l.source, nodeDelta, nodeActive);
-                    };
-                    forChainClusterLinks(st, li, root, visit, fromCluster);
-                }
+                // Cluster links from clusters holding a change, at the leaf
+                // (as normalizeTransport evaluates them).
+                const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
+                auto fromCluster = [&](const Link& l) {
+                    if (!nodeActive(l.source)) return;
+                    hierarchical += double(l.formFactor) * l.visibility * nodeDelta(l.source);
+                    exact += double(l.visibility) * clusterLightAt(st, leaf, leafRadius, budget,
+                                                                   l.source, nodeDelta, nodeActive);
+                };
+                leafChainLight(st, li, change, nodeActive, leafFactor, exactOf, visit, fromCluster,
+                               hierarchical, exact);
                 Eigen::Array3f add = Eigen::Array3f::Zero();
                 for (int c = 0; c < 3; ++c) {
                     add[c] = float(exact[c] - leaf.transportScale[c] * hierarchical[c]);
