@@ -433,6 +433,16 @@ ExperimentResult runExperiment(const Experiment& ex) {
         const Probe& band = ex.probes[step.band];
         std::vector<int> litFaces;  // faces with a light on after this step
         for (int l : lightsAfter(ex, i)) litFaces.push_back(ex.lights[l].face);
+        // The row's errors of `now` against `ref`: all points, the band, the faces without
+        // a light.
+        auto compare = [&](const Snapshot& now, const Snapshot& ref, Row& row) {
+            Errors e;
+            row.compared = e.have = true;
+            row.errAll = e.all = relativeL2(ex.probes[0], now[0], ref[0]);
+            row.errBand = e.band = relativeL2(band, now[step.band], ref[step.band]);
+            row.errOthers = e.others = relativeL2(ex.probes[0], now[0], ref[0], litFaces);
+            return e;
+        };
 
         // Naive: a fresh solver given the current lights; its last addLight is the full
         // solve with all of them (an earlier one solves with fewer, and is not counted).
@@ -484,12 +494,7 @@ ExperimentResult runExperiment(const Experiment& ex) {
                 row.method = "naive s+1";
                 row.seconds = otherSeconds;
                 row.speedup = naiveSeconds / otherSeconds;
-                row.compared = true;
-                Errors e;
-                e.have = true;
-                row.errAll = e.all = relativeL2(ex.probes[0], floor[0], naive[0]);
-                row.errBand = e.band = relativeL2(band, floor[step.band], naive[step.band]);
-                row.errOthers = e.others = relativeL2(ex.probes[0], floor[0], naive[0], litFaces);
+                const Errors e = compare(floor, naive, row);
                 rows.push_back(row);
                 printRow(step.label, row.method, otherSeconds, again->stats(), -1, e,
                          base.empty() ? std::nan("") : relativeL2(ex.probes[0], floor[0], base[0]),
@@ -525,10 +530,7 @@ ExperimentResult runExperiment(const Experiment& ex) {
                 row.speedup = refSeconds > 0 && seconds > 0 ? refSeconds / seconds : 0.0;
                 Errors e;
                 if (!ref.empty()) {
-                    row.compared = e.have = true;
-                    row.errAll = e.all = relativeL2(ex.probes[0], now[0], ref[0]);
-                    row.errBand = e.band = relativeL2(band, now[step.band], ref[step.band]);
-                    row.errOthers = e.others = relativeL2(ex.probes[0], now[0], ref[0], litFaces);
+                    e = compare(now, ref, row);
                     rows.push_back(row);
                 }
                 const double vsBase =
