@@ -240,6 +240,22 @@ struct LinkError {
     double receiverShadow;  // the part of error that a receiver split removes
 };
 
+// In an incremental update, a shadow that crosses a link from the changed
+// face splits the link's source only while the source has at least this many
+// min-area cells: the finer levels are there to give the light its outline,
+// and with the receivers' mesh kept (AR), splitting such a small source for a
+// shadow changes what the receiver gets by nothing measurable. bench_dynamic
+// (AR, Cornell box; links after step 1; rel L2 against naive at steps 1, 2):
+// no cap 95.5k, 1.755%, 1.968%; 16: 90.4k, same errors; 64: 89.2k, 1.756%,
+// 1.969%; 256: 88.9k, 1.757%, 1.970%; 1024: 88.8k, 1.769%, 1.984%; no
+// shadow splits at all: 88.7k, 1.772%, 2.224%. The update took half the time.
+constexpr double kShadowSplitMinCells = 64;
+
+// Whether a shadow across a link may split its source s (see above).
+bool shadowSplitsSource(const SolverState& st, const Element& s) {
+    return st.refineSource.empty() || s.area >= kShadowSplitMinCells * st.minArea;
+}
+
 LinkError linkError(const SolverState& st, const Element& r, const Link& l) {
     const Element& s = st.elements[l.source];
     const bool splitR = canSplit(st, r), splitS = canSplit(st, s);
@@ -261,6 +277,7 @@ LinkError linkError(const SolverState& st, const Element& r, const Link& l) {
         e.error = shadowErr;
         e.action = (l.edgeOnReceiver && splitR) || !splitS ? kSplitReceiver : kSplitSource;
         if (e.action == kSplitReceiver) e.receiverShadow = shadowErr;
+        if (e.action == kSplitSource && !shadowSplitsSource(st, s)) e.action = kKeep;
     } else {
         e.error = std::max(errR, errS);
         e.action = errR >= errS ? kSplitReceiver : kSplitSource;
@@ -381,7 +398,12 @@ void decideReceiver(const SolverState& st, int ri, std::vector<std::uint8_t>& ac
             // but its links may move onto children they already have: no new
             // elements, and the light reaches them at the base's resolution
             // (bench_dynamic: AR's point error 3.0% -> 2.3% on step 1).
-            errs[k].action = canSplitNode(st, ls[k].source) ? kSplitSource : kKeep;
+            const int source = ls[k].source;
+            const bool forShadow = errs[k].receiverShadow > 0;
+            const bool may =
+                canSplitNode(st, source) &&
+                (!forShadow || isCluster(source) || shadowSplitsSource(st, st.elements[source]));
+            errs[k].action = may ? kSplitSource : kKeep;
             errs[k].receiverShadow = 0;
         }
         shadowSum += errs[k].receiverShadow;
