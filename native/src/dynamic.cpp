@@ -27,7 +27,7 @@ constexpr double kMaxExtrapolatedRatio = 0.9;
 
 double gatherChange(SolverState& s, tbb::task_arena& arena) {
     ++s.stats.sweeps;
-    return gatherSweep(s, arena);
+    return gatherSweep(s, arena, true);
 }
 
 // Splits a convex polygon by the line through a, b (in the plane with normal

@@ -95,7 +95,7 @@ void buildGatherLinks(SolverState& st, tbb::task_arena& arena) {
 // at 365k-765k links (bench_scale, 10k faces) both were about the same.
 constexpr std::int64_t kSerialSweepLinks = 500000;
 
-double gatherSweep(SolverState& st, tbb::task_arena& arena) {
+double gatherSweep(SolverState& st, tbb::task_arena& arena, bool gaussSeidel) {
     const int n = static_cast<int>(st.elements.size());
     const int nc = static_cast<int>(st.clusters.size());
     // New elements (AR's Intersection splits nodes before any link changes)
@@ -141,6 +141,23 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
             tbb::parallel_for(range, f);
         }
     };
+    // Gauss-Seidel (serial sweeps only) goes root by root: a root's quadtree
+    // gathers, pushes and pulls, and the roots after it read its new
+    // radiosities. The clusters gather first, from the sweep's start. Same
+    // fixed point as Jacobi, in fewer sweeps.
+    const bool inOrder = serial && gaussSeidel;
+    auto gatherTree = [&](auto& self, int e) -> void {
+        gathered[e] = gather(e);
+        const Element& el = st.elements[e];
+        if (el.leaf()) return;
+        for (int c = el.firstChild; c < el.firstChild + 4; ++c) self(self, c);
+    };
+    auto publishTree = [&](auto& self, int e) -> void {
+        const Element& el = st.elements[e];
+        b[e] = el.radiosity.cast<float>();
+        if (el.leaf()) return;
+        for (int c = el.firstChild; c < el.firstChild + 4; ++c) self(self, c);
+    };
     auto sweep = [&] {
         forRange(tbb::blocked_range<int>(0, n + nc, 1024),
                  [&](const tbb::blocked_range<int>& range) {
@@ -152,7 +169,7 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
                          }
                      }
                  });
-        forRange(tbb::blocked_range<int>(0, n + nc, 256),
+        forRange(tbb::blocked_range<int>(inOrder ? n : 0, n + nc, 256),
                  [&](const tbb::blocked_range<int>& range) {
                      for (int i = range.begin(); i < range.end(); ++i) gathered[i] = gather(i);
                  });
@@ -163,9 +180,11 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena) {
         forRange(tbb::blocked_range<int>(0, st.numRoots, 16),
                  [&](const tbb::blocked_range<int>& range) {
                      for (int root = range.begin(); root < range.end(); ++root) {
+                         if (inOrder) gatherTree(gatherTree, root);
                          const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
                          const Rgb br = pushPull(st.elements, st.transportAdd, gathered.data(),
                                                  root, h, change[root]);
+                         if (inOrder) publishTree(publishTree, root);
                          if (nc > 0) {
                              rootPower[st.rootPosition[root] + 1] = st.elements[root].area * br;
                          }

@@ -241,9 +241,10 @@ void normalizeTransport(SolverState& s, tbb::task_arena& arena);
 // change keeps s. Call it after the emission changed, before the sweeps.
 void correctTransportForEmission(SolverState& s, tbb::task_arena& arena);
 
-// gather.cpp: one Jacobi sweep, gather along all links then push-pull
-// (Hanrahan et al. 1991, §3). Returns the largest radiosity change relative
-// to the largest radiosity.
-double gatherSweep(SolverState& s, tbb::task_arena& arena);
+// gather.cpp: one sweep, gather along all links then push-pull (Hanrahan et
+// al. 1991, §3). Returns the largest radiosity change relative to the largest
+// radiosity. A Jacobi step, or with gaussSeidel and few links (a serial
+// sweep) one root after the other, each reading the roots before it anew.
+double gatherSweep(SolverState& s, tbb::task_arena& arena, bool gaussSeidel = false);
 
 }  // namespace hirad
