@@ -87,6 +87,24 @@ double fineFormFactor(const Element& r, const Element& s) {
     return r.area > 0 ? f / r.area : 0.0;
 }
 
+// Whether one of the points pointFactors(e, target, true) samples lies on or
+// behind target's plane, where the one-sided target gives it nothing: its
+// min == 0 test for a pair that faces at all, without the form factors.
+bool samplesBehind(const Element& e, const Element& target) {
+    auto behind = [&](const Vec3& x) { return (x - target.corners[0]).dot(target.normal) <= 0; };
+    Vec3 pts[4];
+    double w[4];
+    const int n = formFactorPoints(e, pts, w);
+    for (int k = 0; k < n; ++k) {
+        if (behind(pts[k])) return true;
+    }
+    if (behind(e.centroid)) return true;
+    for (int k = 0; k < e.numCorners; ++k) {
+        if (behind(e.corners[k] + 0.05 * (e.centroid - e.corners[k]))) return true;
+    }
+    return false;
+}
+
 // Past a variation of 1/4 the 4-point mean is off by percents: refine the
 // quadrature (Gauss on the four quarters).
 constexpr double kFineQuadratureVariation = 0.25;
@@ -95,23 +113,33 @@ constexpr double kFineQuadratureVariation = 0.25;
 // the exact point-to-polygon form factor (accurate for near and far pairs)
 // integrated over the receiver; its spread over the receiver's points and,
 // by the reverse form factor, over the source's points estimate how much the
-// kernel varies across either element (the refinement oracle uses it).
-void linkFormFactor(const Element& r, const Element& s, Link& l) {
+// kernel varies across either element (the refinement oracle uses it). A
+// source that may not split needs no spread of its own (0: nothing reads it
+// for a leaf at the area limit), only whether part of it is behind the
+// receiver.
+void linkFormFactor(const Element& r, const Element& s, bool sourceMaySplit, Link& l) {
     const PointFactors atR = pointFactors(r, s, true);
     if (!(atR.max > 0)) {
         l.formFactor = 0;
         return;
     }
-    const PointFactors atS = pointFactors(s, r, true);
     const double varR = (atR.max - atR.min) / atR.mean;
-    const double varS = atS.max > 0 ? (atS.max - atS.min) / atS.mean : 0.0;
+    double varS = 0;
+    bool sourceHorizon = false;
+    if (sourceMaySplit) {
+        const PointFactors atS = pointFactors(s, r, true);
+        varS = atS.max > 0 ? (atS.max - atS.min) / atS.mean : 0.0;
+        sourceHorizon = atS.min == 0;
+    } else {
+        sourceHorizon = samplesBehind(s, r);
+    }
     l.formFactor = float(varR > kFineQuadratureVariation ? fineFormFactor(r, s) : atR.mean);
     l.receiverVariation = float(varR);
     l.sourceVariation = float(varS);
     // Part of one element behind the other's plane (or below its horizon)
     // sees nothing of it: a visibility edge like a shadow's, e.g. the floor
     // under a wall's plane, which must not get the wall's light.
-    l.horizon = atR.min == 0 || atS.min == 0;
+    l.horizon = atR.min == 0 || sourceHorizon;
     l.edgeOnReceiver = atR.min == 0;
 }
 
@@ -188,8 +216,10 @@ void linkVisibility(const SolverState& st, int ri, int si, Link& l, RayCounter& 
     }
 }
 
+bool canSplit(const SolverState& st, const Element& e) { return e.area >= 4 * st.minArea; }
+
 bool makeLink(const SolverState& st, int ri, int si, Link& out, RayCounter& rays) {
-    linkFormFactor(st.elements[ri], st.elements[si], out);
+    linkFormFactor(st.elements[ri], st.elements[si], canSplit(st, st.elements[si]), out);
     if (!(out.formFactor > 0)) return false;
     out.source = si;
     linkVisibility(st, ri, si, out, rays);
@@ -210,8 +240,6 @@ bool anyCornerInFront(const Element& a, const Element& b) {
     }
     return false;
 }
-
-bool canSplit(const SolverState& st, const Element& e) { return e.area >= 4 * st.minArea; }
 
 bool canSplitNode(const SolverState& st, int node) {
     return isCluster(node) || canSplit(st, st.elements[node]);
@@ -620,7 +648,6 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
                    st.rays += rays.count;
                    st.rayNanoseconds += rays.nanoseconds;
                });
-    if (st.refineLimited) st.candidateElement.resize(st.elements.size(), 0);
     auto addCandidate = [&](int node) {
         if (!st.refineLimited) return;
         std::uint8_t& flag =
@@ -628,6 +655,18 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
         if (!flag) st.refineCandidates.push_back(node);
         flag = 1;
     };
+    if (st.refineLimited) {
+        // The next pass decides again only for the receivers whose lists
+        // changed: a link's decision depends on the link and on its source's
+        // radiosity, and no sweep runs between the passes (the new nodes'
+        // links are new).
+        for (int node : st.refineCandidates) {
+            (isCluster(node) ? st.candidateCluster[~node] : st.candidateElement[node]) = 0;
+        }
+        st.refineCandidates.clear();
+        st.candidateElement.resize(st.elements.size(), 0);
+        for (int i : work) addCandidate(nodeOf(i));
+    }
     for (size_t c = 0; c < pushed.size(); ++c) {
         if (!pushed[c].empty()) {
             saveLinks(st, static_cast<int>(c));
