@@ -28,6 +28,8 @@
 //   others  the "all" points less those on faces with a light on: transport only,
 //           without the light's own (per-element constant) emission.
 // "vs base" is the "all" difference from the base solution: how much the lights matter.
+// "again" is the speedup of the same AR or FE update undone and redone (the fastest of
+// kRedo redos; see there): the update's own cost, without the first touch of memory.
 // "naive s+1" is naive again with the next seed (other shadow-ray jitter), compared with
 // naive: the floor, how far apart two equally valid ground truths are.
 // Everything runs in this process (the incremental solvers must live across steps), so
@@ -73,6 +75,14 @@ using hirad::Vec2;
 using hirad::Vec3;
 using namespace hirad::bench;
 using Clock = std::chrono::steady_clock;
+
+// Each AR or FE update is undone and redone this many times after it is measured;
+// the "again" column has the fastest redo. The first update after a solve writes
+// memory the process never touched before, and on this machine (a Firecracker VM
+// that backs guest pages lazily) a first-touched page costs up to ~0.4 ms: 53
+// element subdivisions of an AR update took 0.2 to 5.9 ms. A redo shows the
+// update's own cost, as a user's next edits pay it.
+constexpr int kRedo = 2;
 
 double secondsSince(Clock::time_point t) {
     return std::chrono::duration<double>(Clock::now() - t).count();
@@ -309,6 +319,7 @@ struct Row {
     bool compared = false;  // has errors against naive
     bool againstBase = false;
     double seconds = 0, speedup = 0, errAll = 0, errBand = 0, errOthers = 0;
+    double againSpeedup = 0;  // the same update redone (see kRedo); 0: not redone
 };
 
 using Snapshot = std::vector<std::vector<Rgb>>;  // radiosityAt, per probe
@@ -320,9 +331,9 @@ Snapshot snapshot(const Solver& solver, const std::vector<Probe>& probes) {
 }
 
 void printHeader() {
-    std::printf("%-21s %-8s %9s %8s %9s %9s %10s %10s %10s %10s %8s\n", "step", "method", "seconds",
-                "elements", "links", "+elements", "rel L2 all", "band", "others", "vs base",
-                "speedup");
+    std::printf("%-21s %-8s %9s %8s %9s %9s %10s %10s %10s %10s %8s %8s\n", "step", "method",
+                "seconds", "elements", "links", "+elements", "rel L2 all", "band", "others",
+                "vs base", "speedup", "again");
 }
 
 std::string fmtError(double e) {
@@ -337,19 +348,21 @@ struct Errors {
     double all = 0, band = 0, others = 0;
 };
 
-// speedup <= 0: none (a naive row); added < 0: no "+elements".
+// speedup <= 0: none (a naive row); added < 0: no "+elements"; again <= 0: not
+// redone.
 void printRow(const std::string& step, const std::string& method, double seconds,
               const hirad::SolverStats& s, long long added, const Errors& e, double vsBase,
-              double speedup) {
-    char up[32] = "-", plus[32] = "-";
+              double speedup, double again = 0) {
+    char up[32] = "-", plus[32] = "-", redo[32] = "-";
     if (speedup > 0) std::snprintf(up, sizeof(up), "%.1fx", speedup);
+    if (again > 0) std::snprintf(redo, sizeof(redo), "%.1fx", again);
     if (added >= 0) std::snprintf(plus, sizeof(plus), "%lld", added);
     const std::string none = "-";
-    std::printf("%-21s %-8s %9.3f %8lld %9lld %9s %10s %10s %10s %10s %8s\n", step.c_str(),
+    std::printf("%-21s %-8s %9.3f %8lld %9lld %9s %10s %10s %10s %10s %8s %8s\n", step.c_str(),
                 method.c_str(), seconds, static_cast<long long>(s.elements),
                 static_cast<long long>(s.links), plus, (e.have ? fmtError(e.all) : none).c_str(),
                 (e.have ? fmtError(e.band) : none).c_str(),
-                (e.have ? fmtError(e.others) : none).c_str(), fmtError(vsBase).c_str(), up);
+                (e.have ? fmtError(e.others) : none).c_str(), fmtError(vsBase).c_str(), up, redo);
     std::fflush(stdout);
 }
 
@@ -535,8 +548,24 @@ ExperimentResult runExperiment(const Experiment& ex) {
                 }
                 const double vsBase =
                     base.empty() ? std::nan("") : relativeL2(ex.probes[0], now[0], base[0]);
-                printRow(step.label, label, seconds, s.stats(), s.stats().elementsAdded, e, vsBase,
-                         ref.empty() ? 0.0 : row.speedup);
+                const hirad::SolverStats stats = s.stats();
+                // Again: undo the update and redo it, kRedo times; the fastest redo.
+                double again = 0;
+                for (int r = 0; r < kRedo && (step.add >= 0 || step.remove >= 0); ++r) {
+                    if (step.add >= 0) {
+                        s.removeLight(ch.ids[step.add], ch.method->method);
+                        ch.ids[step.add] = addLight(s, ex.lights[step.add], ch.method->method);
+                    } else {
+                        const int back = addLight(s, ex.lights[step.remove], ch.method->method);
+                        s.removeLight(back, ch.method->method);
+                    }
+                    const double t = s.stats().lastUpdateSeconds;
+                    again = r == 0 ? t : std::min(again, t);
+                }
+                row.againSpeedup = refSeconds > 0 && again > 0 ? refSeconds / again : 0.0;
+                if (!ref.empty()) rows.back().againSpeedup = row.againSpeedup;
+                printRow(step.label, label, seconds, stats, stats.elementsAdded, e, vsBase,
+                         ref.empty() ? 0.0 : row.speedup, ref.empty() ? 0.0 : row.againSpeedup);
             } catch (const std::exception& e) {
                 ch.failed = e.what();
                 printFailure(step.label, label, ch.failed);
@@ -667,8 +696,8 @@ void printSummary(const std::vector<Row>& rows) {
         }
     }
     for (const std::string& m : methods) {
-        const Row *slowest = nullptr, *worstAll = nullptr, *worstBand = nullptr,
-                  *worstOthers = nullptr, *worstBack = nullptr;
+        const Row *slowest = nullptr, *slowestAgain = nullptr, *worstAll = nullptr,
+                  *worstBand = nullptr, *worstOthers = nullptr, *worstBack = nullptr;
         int n = 0;
         for (const Row& r : rows) {
             if (r.method != m || !r.compared) continue;
@@ -678,6 +707,9 @@ void printSummary(const std::vector<Row>& rows) {
             }
             ++n;
             if (!slowest || r.speedup < slowest->speedup) slowest = &r;
+            if (r.againSpeedup > 0 &&
+                (!slowestAgain || r.againSpeedup < slowestAgain->againSpeedup))
+                slowestAgain = &r;
             if (!worstAll || r.errAll > worstAll->errAll) worstAll = &r;
             if (!worstBand || r.errBand > worstBand->errBand) worstBand = &r;
             if (!worstOthers || r.errOthers > worstOthers->errOthers) worstOthers = &r;
@@ -693,6 +725,10 @@ void printSummary(const std::vector<Row>& rows) {
             fmtError(worstAll->errAll).c_str(), where(worstAll).c_str(),
             fmtError(worstBand->errBand).c_str(), where(worstBand).c_str(),
             fmtError(worstOthers->errOthers).c_str(), where(worstOthers).c_str());
+        if (slowestAgain) {
+            std::printf("; again >= %.1fx [%s]", slowestAgain->againSpeedup,
+                        where(slowestAgain).c_str());
+        }
         if (worstBack) {
             std::printf("; back to base <= %s", fmtError(worstBack->errAll).c_str());
         }

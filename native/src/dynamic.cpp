@@ -108,7 +108,9 @@ void setFacesEmission(SolverState& s, const std::vector<int>& faces,
               [&](int a, int b) { return lights[a].face < lights[b].face; });
     std::vector<int> leaves;
     for (int face : faces) {
-        if (!s.emissionChangedFaces.empty()) s.emissionChangedFaces[face] = 1;
+        if (!s.emissionChangedFaces.empty()) {
+            s.emissionChangedFaces[face] = std::max(s.emissionChangedFaces[face], kChangedCoarse);
+        }
         auto first = std::lower_bound(order.begin(), order.end(), face,
                                       [&](int k, int f) { return lights[k].face < f; });
         leaves.clear();
@@ -192,7 +194,7 @@ int refineForLight(SolverState& s, const LightRecord& light) {
 
 void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<int>& faces,
                       bool refineSources, bool refineReceivers,
-                      const std::vector<LightRecord>& lights) {
+                      const std::vector<LightRecord>& lights, bool coarseCorrection) {
     if (refineSources && !s.refineSource.empty()) {
         // The new nodes' links refine by the normal oracle now that they are
         // bright (§3.1); other quadtrees stay unless allowed. The oracle
@@ -266,6 +268,9 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     };
     // The leaf-resolution transport correction for the new emission, then
     // the sweeps.
+    if (!coarseCorrection && !s.emissionChangedFaces.empty()) {
+        for (int f : faces) s.emissionChangedFaces[f] = kChangedFine;
+    }
     correctTransportForEmission(s, arena);
     const double change = converge();
     s.stats.lastChange = change;

@@ -43,10 +43,12 @@ int refineForLight(SolverState& s, const LightRecord& light);
 // current radiosities (the delta propagates through the existing links).
 // With refineSources, links from the sources flagged by refineForLight
 // refine first by the BF oracle (AR: only the source side, unless
-// refineReceivers). Clears s.refineSource.
+// refineReceivers). Clears s.refineSource. Unless coarseCorrection (FE), the
+// faces get the fine leaf-resolution correction from now on (see
+// correctTransportForEmission).
 void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<int>& faces,
                       bool refineSources, bool refineReceivers,
-                      const std::vector<LightRecord>& lights);
+                      const std::vector<LightRecord>& lights, bool coarseCorrection = false);
 
 // Mesh folding (Shaw 1997, "Hierarchical radiosity for dynamic
 // environments"): an empty journal for the AR lights `lights` (the ones an

@@ -909,8 +909,19 @@ constexpr double kMinTransportScale = 0.5, kMaxTransportScale = 2.0;
 constexpr double kMaxClosure = 1.25;
 
 // Below this ratio of radius to distance the incremental correction takes a
-// leaf's mean form factor from its centre (see correctTransportForEmission).
-constexpr double kNearLeafRatio = 0.15;
+// leaf's mean form factor from its centre, a source's by its point kernel,
+// and a varying source's parts by their first moments (with the height over
+// the leaf at least kMomentHeight radii); see correctTransportForEmission.
+// Fine for AR, coarse for FE, whose error budget is larger (5% against 2%).
+// bench_dynamic, FE rel L2 against naive at steps 1, 2, 3 and the mask:
+// fine 2.07%, 2.65%, 2.13%, 2.01%; coarse 2.25%, 2.89%, 2.37%, 2.19%. The
+// coarse correction took about half the CPU time of the fine one (an FE add,
+// 1 thread, repeated: 3.2-4.1 ms against 6.4-8.9 ms on a busy machine). AR
+// with the coarse one: 1.80% and 1.99% at steps 1 and 2, too near its 2%.
+struct CorrectionReach {
+    double nearRatio, momentHeight;
+};
+constexpr CorrectionReach kFineCorrection{0.15, 3.0}, kCoarseCorrection{0.5, 1.5};
 // How many levels below a varying source the incremental correction weighs
 // its parts. On the paper's steps (bench_dynamic) 3 levels, as the full
 // correction, gave AR 1.74% and FE 2.02% against naive on step 1, 2 levels
@@ -977,6 +988,13 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
 }
 
 void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
+    // Each source at its face's reach: fine once an AR update changed the
+    // face, so that an FE update after AR ones leaves their lights as AR
+    // corrected them (a coarse pass moved them by 0.4%).
+    auto reachOf = [&](const Element& source) -> const CorrectionReach& {
+        return st.emissionChangedFaces[source.face] == kChangedFine ? kFineCorrection
+                                                                    : kCoarseCorrection;
+    };
     const int known = static_cast<int>(st.baseEmission.size());
     if (known == 0) return;  // never normalized
     // The element, or its nearest ancestor, as it was at the normalization
@@ -1126,12 +1144,13 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                 Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
                 const double leafRadius = nodeRadius(st, li);
                 // The leaf's mean form factor, from its centre when it is
-                // small for the distance (the kernel's curvature across it
-                // is then under about 2%), by the point kernel when the
-                // source is small too.
+                // small for the distance (at the fine reach the kernel's
+                // curvature across it is then under about 2%), by the point
+                // kernel when the source is small too.
                 auto leafFactor = [&](const Element& at, const Element& src) {
+                    const CorrectionReach& reach = reachOf(src);
                     return leafFormFactor(at, leafRadius, src, std::sqrt(src.area / M_PI),
-                                          kNearLeafRatio, kNearLeafRatio);
+                                          reach.nearRatio, reach.nearRatio);
                 };
                 // As exactFrom, on the change. A uniform change (no moments)
                 // or a smooth kernel: the mean.
@@ -1145,7 +1164,9 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                     const Vec3 d = s.centroid - leaf.centroid;
                     const double r2 = d.squaredNorm(), height = d.dot(leaf.normal);
                     const double radius = std::sqrt(s.area / M_PI);
-                    if (radius < kNearLeafRatio * std::sqrt(r2) && height > 3 * radius) {
+                    const CorrectionReach& reach = reachOf(s);
+                    if (radius < reach.nearRatio * std::sqrt(r2) &&
+                        height > reach.momentHeight * radius) {
                         // The weights to first order about the source's
                         // centroid: it is small for its distance and height
                         // over the leaf.

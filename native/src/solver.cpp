@@ -411,7 +411,8 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
             for (const LightRecord* l : refined) refineForLight(st, *l);
         }
         setFacesEmission(st, faces, impl_->lights);
-        incrementalSolve(st, arena, faces, ar, impl_->refineReceivers, impl_->lights);
+        incrementalSolve(st, arena, faces, ar, impl_->refineReceivers, impl_->lights,
+                         method == UpdateMethod::kFE);
         st.journal = nullptr;
         if (ar && (st.elements.size() > elementsAtStart || journal.changed())) {
             // Foldable once the lights it refined for are all gone.

@@ -109,6 +109,10 @@ struct ArJournal {
     bool changed() const;
 };
 
+// SolverState::emissionChangedFaces: a face's emission changed since the
+// last normalization, and at which reach the correction weighs it.
+constexpr std::uint8_t kChangedCoarse = 1, kChangedFine = 2;
+
 struct SolverState {
     Scene scene;
     SolverSettings settings;
@@ -177,7 +181,7 @@ struct SolverState {
     // since, and per element the additive correction for that change
     // (correctTransportForEmission; empty: none).
     std::vector<Eigen::Array3f> baseEmission, transportAdd;
-    std::vector<std::uint8_t> emissionChangedFaces;
+    std::vector<std::uint8_t> emissionChangedFaces;  // 0, kChangedCoarse or kChangedFine
     // When set, refinement records the old link lists it replaces here.
     ArJournal* journal = nullptr;
     // When set, long parallel loops call it on the calling thread between
@@ -239,6 +243,9 @@ void normalizeTransport(SolverState& s, tbb::task_arena& arena);
 // resolution (X) beyond the leaf's scale s times their hierarchical share
 // (H). A leaf then gathers s h + transportAdd. The bounced part of the
 // change keeps s. Call it after the emission changed, before the sweeps.
+// Faces flagged kChangedFine in emissionChangedFaces get the fine reach,
+// the others the coarse one: cheaper, further from the exact leaf light
+// (FE's; see CorrectionReach in refine.cpp).
 void correctTransportForEmission(SolverState& s, tbb::task_arena& arena);
 
 // gather.cpp: one sweep, gather along all links then push-pull (Hanrahan et

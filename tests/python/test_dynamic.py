@@ -188,20 +188,28 @@ def test_ar_that_only_splits_the_light_face(clustering):
     assert np.all(np.isfinite(s.face_radiosity()))
 
 
-def test_full_mask_equals_emitting_face():
+@pytest.mark.parametrize("method, bound", [("ar", 0.02), ("fe", 0.05)])
+def test_full_mask_equals_emitting_face(method, bound):
     scene, face = cornell()
     f = face["back_wall"]
+    corners = np.array([[549.6, 0, 559.2], [0, 0, 559.2], [0, 548.8, 559.2], [556, 548.8, 559.2]])
     s = solved(scene)
     s.add_mask_light(f, np.ones((8, 8)), np.array([[0.0, 0], [1, 0], [1, 1], [0, 1]]), LIGHT,
-                     method="fe")
-    # The same box with a polygon light over the whole back wall (its corners).
+                     method=method)
+    # The same update with a polygon light over the whole face: the same emission on every
+    # element, so the same solution.
+    polygon = solved(scene)
+    polygon.add_light(f, corners, LIGHT, method=method)
+    np.testing.assert_array_equal(s.face_radiosity(), polygon.face_radiosity())
+    # And the face made to emit from scratch (naive), within the method's bound against
+    # naive (test_update_matches_naive's). Measured AR 1.9%, FE 2.6% (FE's coarse
+    # correction; 1.9% with AR's).
     ref = _hirad.Solver(scene, **SETTINGS)
-    ref.add_light(f, np.array([[549.6, 0, 559.2], [0, 0, 559.2], [0, 548.8, 559.2],
-                               [556, 548.8, 559.2]]), LIGHT, method="naive")
+    ref.add_light(f, corners, LIGHT, method="naive")
     areas = face_areas(ref, scene)
     err = face_error(s.face_radiosity(), ref.face_radiosity(), areas)
-    print("full mask vs whole-face polygon light", err)
-    assert err < 0.02
+    print("full mask vs whole-face polygon light, naive", method, err)
+    assert err < bound
 
 
 def test_bad_input_leaves_solver_unchanged():
