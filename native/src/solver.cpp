@@ -9,6 +9,7 @@
 #include <cctype>
 #include <chrono>
 #include <cmath>
+#include <iterator>
 #include <sstream>
 
 #include "cluster.h"
@@ -37,6 +38,28 @@ std::int64_t peakResidentBytes() {
 }
 
 // Element, leaf, link and ray counts and the storage they take.
+// Room left after a solve for the elements that light updates add: at
+// least kUpdateRoom, or 1/kUpdateRoomDivisor of the elements. Without it the
+// first AR update copied the whole element array to grow it (a Cornell-box
+// add: 1.6 MB, up to 5 ms on this machine, whose first touch of a page costs
+// about 12 us; 600 MB at a million faces).
+constexpr size_t kUpdateRoom = 1024;
+constexpr size_t kUpdateRoomDivisor = 32;
+
+// Capacity exactly size() + room (an allocation of its own when it holds
+// more).
+template <class T>
+void keepRoom(std::vector<T>& v, size_t room) {
+    if (v.capacity() > v.size() + room) {
+        std::vector<T> exact;
+        exact.reserve(v.size() + room);
+        std::move(v.begin(), v.end(), std::back_inserter(exact));
+        v.swap(exact);
+    } else {
+        v.reserve(v.size() + room);
+    }
+}
+
 void countStats(const SolverState& st, SolverStats& s) {
     s.elements = static_cast<std::int64_t>(st.elements.size());
     s.leaves = 0;
@@ -289,11 +312,13 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
     st->poll = nullptr;
 
     // The mesh is final: give back the link lists' growth slack (up to half
-    // of their storage).
+    // of their storage), but leave the element arrays room for the light
+    // updates' new nodes (see kUpdateRoom).
     for (auto& l : st->links) l.shrink_to_fit();
     for (auto& l : st->clusterLinks) l.shrink_to_fit();
-    st->links.shrink_to_fit();
-    st->elements.shrink_to_fit();
+    const size_t room = std::max(kUpdateRoom, st->elements.size() / kUpdateRoomDivisor);
+    keepRoom(st->links, room);
+    keepRoom(st->elements, room);
     SolverStats& s = st->stats;
     countStats(*st, s);
     s.rayCpuSeconds = 1e-9 * double(st->rayNanoseconds.load());

@@ -69,6 +69,17 @@ def test_stats_memory(room):
     s.add_light(0, np.array([[0.7, 0.0, 0.7], [0.7, 0.0, 0.9], [0.9, 0.0, 0.9]]),
                 [1.0, 1.0, 1.0], method="fe")
     assert s.stats()["element_bytes"] == st["element_bytes"] + 12 * st["elements"]
+    # A solve leaves the element array room for max(1024, n / 32) more elements: an AR
+    # update that adds fewer does not copy it to grow (that doubled it, +280 bytes per
+    # element with its list header). What grows is per-element bookkeeping (the
+    # correction above, the sweeps' list offsets): under 64 bytes per element.
+    ar = builders.solve(room, min_area=1e-3)
+    before = ar.stats()
+    ar.add_light(0, np.array([[0.7, 0.0, 0.7], [0.7, 0.0, 0.9], [0.9, 0.0, 0.9]]),
+                 [1.0, 1.0, 1.0], method="ar")
+    after = ar.stats()
+    assert 0 < after["elements_added"] < 1024
+    assert after["element_bytes"] - before["element_bytes"] < 64 * before["elements"]
     assert "solved=True" in repr(s) and "Scene(meshes=" in repr(room)
 
 
