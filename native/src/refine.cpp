@@ -911,13 +911,13 @@ constexpr double kMaxClosure = 1.25;
 // Below this ratio of radius to distance the incremental correction takes a
 // leaf's mean form factor from its centre, a source's by its point kernel,
 // and a varying source's parts by their first moments (with the height over
-// the leaf at least kMomentHeight radii); see correctTransportForEmission.
+// the leaf at least momentHeight radii); see correctTransportForEmission.
 // Fine for AR, coarse for FE, whose error budget is larger (5% against 2%).
 // bench_dynamic, FE rel L2 against naive at steps 1, 2, 3 and the mask:
-// fine 2.07%, 2.65%, 2.13%, 2.01%; coarse 2.25%, 2.89%, 2.37%, 2.19%. The
-// coarse correction took about half the CPU time of the fine one (an FE add,
-// 1 thread, repeated: 3.2-4.1 ms against 6.4-8.9 ms on a busy machine). AR
-// with the coarse one: 1.80% and 1.99% at steps 1 and 2, too near its 2%.
+// fine 2.07%, 2.65%, 2.13%, 2.01%; coarse 2.25%, 2.89%, 2.37%, 2.19%. An FE
+// add took about half the CPU time with the coarse reach (1 thread,
+// repeated: 3.2-4.1 ms against 6.4-8.9 ms on a busy machine). AR with the
+// coarse one: 1.80% and 1.99% at steps 1 and 2, too near its 2%.
 struct CorrectionReach {
     double nearRatio, momentHeight;
 };
