@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 
 #include "cluster.h"
 #include "state.h"
@@ -70,8 +71,15 @@ void buildGatherLinks(SolverState& st, tbb::task_arena& arena) {
     for (int i = 0; i < n + nc; ++i) {
         st.gatherStart[i + 1] = st.gatherStart[i] + static_cast<std::int64_t>(listOf(i).size());
     }
-    st.gatherLinks.resize(st.gatherStart[n + nc]);
-    st.gatherLinks.shrink_to_fit();
+    // All of it is rewritten below: a larger array starts empty (the old one
+    // goes first, nothing is copied) with an eighth to spare for the next
+    // rebuilds; a solve trims it at its end.
+    const auto need = static_cast<std::size_t>(st.gatherStart[n + nc]);
+    if (need > st.gatherLinks.capacity()) {
+        st.gatherLinks = {};
+        st.gatherLinks.reserve(need + need / 8);
+    }
+    st.gatherLinks.resize(need);
     arena.execute([&] {
         tbb::parallel_for(
             tbb::blocked_range<int>(0, n + nc, 256), [&](const tbb::blocked_range<int>& range) {

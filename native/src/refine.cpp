@@ -567,7 +567,19 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
     if (!any.load()) return false;
     st.gatherStale = true;
 
-    // 2. Create children serially, in element order.
+    // 2. Create children serially, in element order. The arrays grow by
+    // what this pass needs plus an eighth, not by doubling: at a million
+    // faces the element array is 600 MB, and a doubled one held as much
+    // again unused through the rest of the solve.
+    std::size_t splits = 0;
+    for (int e = 0; e < n; ++e) {
+        splits += split[e].load(std::memory_order_relaxed) && st.elements[e].leaf() ? 1 : 0;
+    }
+    const std::size_t need = st.elements.size() + 4 * splits;
+    if (need > st.elements.capacity()) {
+        st.elements.reserve(need + need / 8);
+        st.links.reserve(need + need / 8);
+    }
     for (int e = 0; e < n; ++e) {
         if (split[e].load(std::memory_order_relaxed) && st.elements[e].leaf()) {
             subdivide(st.elements, e);

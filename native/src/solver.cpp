@@ -316,6 +316,7 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
     // updates' new nodes (see kUpdateRoom).
     for (auto& l : st->links) l.shrink_to_fit();
     for (auto& l : st->clusterLinks) l.shrink_to_fit();
+    st->gatherLinks.shrink_to_fit();
     const size_t room = std::max(kUpdateRoom, st->elements.size() / kUpdateRoomDivisor);
     keepRoom(st->links, room);
     keepRoom(st->elements, room);
