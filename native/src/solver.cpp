@@ -37,7 +37,6 @@ std::int64_t peakResidentBytes() {
     return static_cast<std::int64_t>(usage.ru_maxrss) * 1024;
 }
 
-// Element, leaf, link and ray counts and the storage they take.
 // Room left after a solve for the elements that light updates add: at
 // least kUpdateRoom, or 1/kUpdateRoomDivisor of the elements. Without it the
 // first AR update copied the whole element array to grow it (a Cornell-box
@@ -60,6 +59,7 @@ void keepRoom(std::vector<T>& v, size_t room) {
     }
 }
 
+// Element, leaf, link and ray counts and the storage they take.
 void countStats(const SolverState& st, SolverStats& s) {
     s.elements = static_cast<std::int64_t>(st.elements.size());
     s.leaves = 0;
