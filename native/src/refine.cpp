@@ -754,8 +754,13 @@ constexpr double kFarRadiusRatio = 0.15;
 constexpr double kLeafFarRatio = 0.3;
 
 // Nearer clusters are still taken whole when the estimated error of doing so
-// is under this fraction of the leaf's irradiance.
+// is under this fraction of the leaf's irradiance: in the full correction,
+// and (larger) in a light update's. bench_scale's window light, clustered,
+// update budget 1e-4 against 3e-3: room 10k FE 1.655% -> 1.587%, AR 1.544%
+// -> 1.475% against naive; Cornell 10k FE 1.353% -> 1.374%, AR 1.263% ->
+// 1.292%; Cornell 300k FE 1.11 -> 0.80 s, AR 1.63 -> 1.20 s.
 constexpr double kClusterPartError = 1e-4;
+constexpr double kUpdateClusterPartError = 3e-3;
 
 namespace {
 
@@ -1201,7 +1206,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                 };
                 // Cluster links from clusters holding a change, at the leaf
                 // (as normalizeTransport evaluates them).
-                const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
+                const double budget = kUpdateClusterPartError * leaf.irradiance.maxCoeff();
                 auto fromCluster = [&](const Link& l) {
                     if (!nodeActive(l.source)) return;
                     hierarchical += double(l.formFactor) * l.visibility * nodeDelta(l.source);
