@@ -78,10 +78,10 @@ using Clock = std::chrono::steady_clock;
 
 // Each AR or FE update is undone and redone this many times after it is measured;
 // the "again" column has the fastest redo. The first update after a solve writes
-// memory the process never touched before, and on this machine (a Firecracker VM
-// that backs guest pages lazily) a first-touched page costs up to ~0.4 ms: 53
-// element subdivisions of an AR update took 0.2 to 5.9 ms. A redo shows the
-// update's own cost, as a user's next edits pay it.
+// memory the process never touched before, and on this machine (a Firecracker VM)
+// a first-touched page costs about 12 us: the first sweep's rebuilt link copy took
+// 0.8 to 4.5 ms of an AR update. A redo shows the update's own cost, as a user's
+// next edits pay it.
 constexpr int kRedo = 2;
 
 double secondsSince(Clock::time_point t) {
@@ -542,16 +542,13 @@ ExperimentResult runExperiment(const Experiment& ex) {
                 const double refSeconds = step.againstBase ? baseSeconds : naiveSeconds;
                 row.speedup = refSeconds > 0 && seconds > 0 ? refSeconds / seconds : 0.0;
                 Errors e;
-                if (!ref.empty()) {
-                    e = compare(now, ref, row);
-                    rows.push_back(row);
-                }
+                if (!ref.empty()) e = compare(now, ref, row);
                 const double vsBase =
                     base.empty() ? std::nan("") : relativeL2(ex.probes[0], now[0], base[0]);
                 const hirad::SolverStats stats = s.stats();
                 // Again: undo the update and redo it, kRedo times; the fastest redo.
                 double again = 0;
-                for (int r = 0; r < kRedo && (step.add >= 0 || step.remove >= 0); ++r) {
+                for (int r = 0; r < kRedo; ++r) {
                     if (step.add >= 0) {
                         s.removeLight(ch.ids[step.add], ch.method->method);
                         ch.ids[step.add] = addLight(s, ex.lights[step.add], ch.method->method);
@@ -563,7 +560,7 @@ ExperimentResult runExperiment(const Experiment& ex) {
                     again = r == 0 ? t : std::min(again, t);
                 }
                 row.againSpeedup = refSeconds > 0 && again > 0 ? refSeconds / again : 0.0;
-                if (!ref.empty()) rows.back().againSpeedup = row.againSpeedup;
+                if (!ref.empty()) rows.push_back(row);
                 printRow(step.label, label, seconds, stats, stats.elementsAdded, e, vsBase,
                          ref.empty() ? 0.0 : row.speedup, ref.empty() ? 0.0 : row.againSpeedup);
             } catch (const std::exception& e) {

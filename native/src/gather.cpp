@@ -154,18 +154,14 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena, bool gaussSeidel) {
     // radiosities. The clusters gather first, from the sweep's start. Same
     // fixed point as Jacobi, in fewer sweeps.
     const bool inOrder = serial && gaussSeidel;
-    auto gatherTree = [&](auto& self, int e) -> void {
-        gathered[e] = gather(e);
+    auto forTree = [&](auto& self, int e, const auto& f) -> void {
+        f(e);
         const Element& el = st.elements[e];
         if (el.leaf()) return;
-        for (int c = el.firstChild; c < el.firstChild + 4; ++c) self(self, c);
+        for (int c = el.firstChild; c < el.firstChild + 4; ++c) self(self, c, f);
     };
-    auto publishTree = [&](auto& self, int e) -> void {
-        const Element& el = st.elements[e];
-        b[e] = el.radiosity.cast<float>();
-        if (el.leaf()) return;
-        for (int c = el.firstChild; c < el.firstChild + 4; ++c) self(self, c);
-    };
+    auto gatherTree = [&](int e) { gathered[e] = gather(e); };
+    auto publishTree = [&](int e) { b[e] = st.elements[e].radiosity.cast<float>(); };
     auto sweep = [&] {
         forRange(tbb::blocked_range<int>(0, n + nc, 1024),
                  [&](const tbb::blocked_range<int>& range) {
@@ -188,11 +184,11 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena, bool gaussSeidel) {
         forRange(tbb::blocked_range<int>(0, st.numRoots, 16),
                  [&](const tbb::blocked_range<int>& range) {
                      for (int root = range.begin(); root < range.end(); ++root) {
-                         if (inOrder) gatherTree(gatherTree, root);
+                         if (inOrder) forTree(forTree, root, gatherTree);
                          const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
                          const Rgb br = pushPull(st.elements, st.transportAdd, gathered.data(),
                                                  root, h, change[root]);
-                         if (inOrder) publishTree(publishTree, root);
+                         if (inOrder) forTree(forTree, root, publishTree);
                          if (nc > 0) {
                              rootPower[st.rootPosition[root] + 1] = st.elements[root].area * br;
                          }

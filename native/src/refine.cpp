@@ -39,32 +39,34 @@ struct PointFactors {
     double mean = 0, min = 0, max = 0;
 };
 
+// e's sample points: its quadrature points (weights summing to 1) and, with
+// spread, its centre and its corners pulled in a little, off shared edges
+// (weight 0). The quadrature points are symmetric, so a kernel symmetric
+// about the element's centre (an opposed wall) looks constant there; the
+// others show the variation.
+int samplePoints(const Element& e, bool spread, Vec3 pts[9], double w[9]) {
+    int n = formFactorPoints(e, pts, w);
+    if (!spread) return n;
+    pts[n] = e.centroid;
+    w[n++] = 0;
+    for (int k = 0; k < e.numCorners; ++k) {
+        pts[n] = e.corners[k] + 0.05 * (e.centroid - e.corners[k]);
+        w[n++] = 0;
+    }
+    return n;
+}
+
 PointFactors pointFactors(const Element& e, const Element& target, bool spread) {
-    Vec3 pts[4];
-    double w[4];
-    const int n = formFactorPoints(e, pts, w);
+    Vec3 pts[9];
+    double w[9];
+    const int n = samplePoints(e, spread, pts, w);
     PointFactors pf;
     pf.min = std::numeric_limits<double>::infinity();
     pf.max = 0;
-    auto at = [&](const Vec3& x) {
-        return pointToPolygonFormFactor(x, e.normal, target.corners, target.numCorners,
-                                        target.normal);
-    };
     for (int k = 0; k < n; ++k) {
-        const double f = at(pts[k]);
+        const double f = pointToPolygonFormFactor(pts[k], e.normal, target.corners,
+                                                  target.numCorners, target.normal);
         pf.mean += w[k] * f;
-        pf.min = std::min(pf.min, f);
-        pf.max = std::max(pf.max, f);
-    }
-    if (!spread) return pf;
-    // The quadrature points are symmetric, so a kernel symmetric about the
-    // element's centre (an opposed wall) looks constant there; the centre and
-    // the corners (pulled in a little, off shared edges) show the variation.
-    const double fc = at(e.centroid);
-    pf.min = std::min(pf.min, fc);
-    pf.max = std::max(pf.max, fc);
-    for (int k = 0; k < e.numCorners; ++k) {
-        const double f = at(e.corners[k] + 0.05 * (e.centroid - e.corners[k]));
         pf.min = std::min(pf.min, f);
         pf.max = std::max(pf.max, f);
     }
@@ -91,16 +93,11 @@ double fineFormFactor(const Element& r, const Element& s) {
 // behind target's plane, where the one-sided target gives it nothing: its
 // min == 0 test for a pair that faces at all, without the form factors.
 bool samplesBehind(const Element& e, const Element& target) {
-    auto behind = [&](const Vec3& x) { return (x - target.corners[0]).dot(target.normal) <= 0; };
-    Vec3 pts[4];
-    double w[4];
-    const int n = formFactorPoints(e, pts, w);
+    Vec3 pts[9];
+    double w[9];
+    const int n = samplePoints(e, true, pts, w);
     for (int k = 0; k < n; ++k) {
-        if (behind(pts[k])) return true;
-    }
-    if (behind(e.centroid)) return true;
-    for (int k = 0; k < e.numCorners; ++k) {
-        if (behind(e.corners[k] + 0.05 * (e.centroid - e.corners[k]))) return true;
+        if ((pts[k] - target.corners[0]).dot(target.normal) <= 0) return true;
     }
     return false;
 }
