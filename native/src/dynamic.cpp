@@ -1,5 +1,7 @@
 #include "dynamic.h"
 
+#include <tbb/task_group.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -98,36 +100,63 @@ void pullFacesRadiosity(SolverState& s, const std::vector<int>& faces) {
     pullClusters(s);
 }
 
-void setFacesEmission(SolverState& s, const std::vector<int>& faces,
-                      const std::vector<LightRecord>& lights) {
-    // The lights of each face, found once: a window painted over a finely
-    // split wall is thousands of lights on as many faces.
+namespace {
+
+// The lights in order of their faces, to find each face's once: a window
+// painted over a finely split wall is thousands of lights on as many faces.
+std::vector<int> lightsByFace(const std::vector<LightRecord>& lights) {
     std::vector<int> order(lights.size());
     for (size_t k = 0; k < lights.size(); ++k) order[k] = static_cast<int>(k);
     std::sort(order.begin(), order.end(),
               [&](int a, int b) { return lights[a].face < lights[b].face; });
+    return order;
+}
+
+std::vector<int>::const_iterator firstLightOf(const std::vector<LightRecord>& lights,
+                                              const std::vector<int>& order, int face) {
+    return std::lower_bound(order.begin(), order.end(), face,
+                            [&](int k, int f) { return lights[k].face < f; });
+}
+
+// Leaf e's emission: its face's own plus each light's on the face times the
+// light's coverage of e. `first` is the face's first light in `order`.
+void setLeafEmission(SolverState& s, int e, const std::vector<LightRecord>& lights,
+                     const std::vector<int>& order, std::vector<int>::const_iterator first) {
+    Element& el = s.elements[e];
+    Rgb emission = s.scene.emission(el.face);
+    for (auto it = first; it != order.end() && lights[*it].face == el.face; ++it) {
+        const LightRecord& l = lights[*it];
+        const double c = l.region->coverage(el.corners, el.numCorners);
+        if (c > 0) emission += c * l.emission;
+    }
+    el.emission = emission.cast<float>();
+}
+
+}  // namespace
+
+void setFacesEmission(SolverState& s, const std::vector<int>& faces,
+                      const std::vector<LightRecord>& lights) {
+    const std::vector<int> order = lightsByFace(lights);
     std::vector<int> leaves;
     for (int face : faces) {
         if (!s.emissionChangedFaces.empty()) {
             s.emissionChangedFaces[face] = std::max(s.emissionChangedFaces[face], kChangedCoarse);
         }
-        auto first = std::lower_bound(order.begin(), order.end(), face,
-                                      [&](int k, int f) { return lights[k].face < f; });
+        const auto first = firstLightOf(lights, order, face);
         leaves.clear();
         for (int r = s.faceFirstRoot[face]; r < s.faceFirstRoot[face] + s.faceNumRoots[face]; ++r) {
             collectLeaves(s, r, leaves);
         }
-        const Rgb base = s.scene.emission(face);
-        for (int li : leaves) {
-            Element& e = s.elements[li];
-            Rgb emission = base;
-            for (auto it = first; it != order.end() && lights[*it].face == face; ++it) {
-                const LightRecord& l = lights[*it];
-                const double c = l.region->coverage(e.corners, e.numCorners);
-                if (c > 0) emission += c * l.emission;
-            }
-            e.emission = emission.cast<float>();
-        }
+        for (int li : leaves) setLeafEmission(s, li, lights, order, first);
+    }
+    updateEmittedPower(s);
+}
+
+void setNewLeavesEmission(SolverState& s, int firstNew, const std::vector<LightRecord>& lights) {
+    const std::vector<int> order = lightsByFace(lights);
+    for (int e = firstNew; e < static_cast<int>(s.elements.size()); ++e) {
+        if (!s.elements[e].leaf()) continue;
+        setLeafEmission(s, e, lights, order, firstLightOf(lights, order, s.elements[e].face));
     }
     updateEmittedPower(s);
 }
@@ -194,7 +223,8 @@ int refineForLight(SolverState& s, const LightRecord& light) {
 
 void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<int>& faces,
                       bool refineSources, bool refineReceivers,
-                      const std::vector<LightRecord>& lights, bool coarseCorrection) {
+                      const std::vector<LightRecord>& lights, bool coarseCorrection,
+                      const std::function<void()>& alongsideSweeps) {
     if (refineSources && !s.refineSource.empty()) {
         // The new nodes' links refine by the normal oracle now that they are
         // bright (§3.1); other quadtrees stay unless allowed. The oracle
@@ -204,8 +234,10 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         pullFacesRadiosity(s, faces);
         beginLimitedRefinement(s, arena);
         for (int pass = 0; pass < s.settings.maxIterations; ++pass) {
+            const int before = static_cast<int>(s.elements.size());
             if (!refinePass(s, arena)) break;
-            setFacesEmission(s, faces, lights);  // new source nodes: the invariant
+            // The new source nodes' emission: the invariant.
+            setNewLeavesEmission(s, before, lights);
             pullFacesRadiosity(s, faces);
         }
         endLimitedRefinement(s);
@@ -272,7 +304,23 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         for (int f : faces) s.emissionChangedFaces[f] = kChangedFine;
     }
     correctTransportForEmission(s, arena);
-    const double change = converge();
+    if (!alongsideSweeps) {
+        s.stats.lastChange = converge();
+        return;
+    }
+    // The pattern oneTBB documents for work beside the calling thread: the
+    // group's task goes to the arena, whose other thread takes it (or this
+    // one, at the wait). The group must be waited for, whatever happens.
+    tbb::task_group group;
+    arena.execute([&] { group.run(alongsideSweeps); });
+    double change = 0;
+    try {
+        change = converge();
+    } catch (...) {
+        arena.execute([&] { group.wait(); });
+        throw;
+    }
+    arena.execute([&] { group.wait(); });
     s.stats.lastChange = change;
 }
 

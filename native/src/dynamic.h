@@ -5,6 +5,7 @@
 
 #include <tbb/task_arena.h>
 
+#include <functional>
 #include <vector>
 
 #include "patches.h"
@@ -19,6 +20,11 @@ namespace hirad {
 // number of faces).
 void setFacesEmission(SolverState& s, const std::vector<int>& faces,
                       const std::vector<LightRecord>& lights);
+
+// The same for the leaves from element firstNew on (children made since the
+// last call): after a split only they change, the parents take the area mean
+// of their children at the next pull.
+void setNewLeavesEmission(SolverState& s, int firstNew, const std::vector<LightRecord>& lights);
 
 // Refreshes the radiosity of the given faces' elements from their emission
 // and last gathered irradiance (B = E + rho * H at leaves, area-weighted
@@ -45,10 +51,13 @@ int refineForLight(SolverState& s, const LightRecord& light);
 // refine first by the BF oracle (AR: only the source side, unless
 // refineReceivers). Clears s.refineSource. Unless coarseCorrection (FE), the
 // faces get the fine leaf-resolution correction from now on (see
-// correctTransportForEmission).
+// correctTransportForEmission). alongsideSweeps, when given, runs in the
+// arena while the sweeps run (they are serial below kSerialSweepLinks, and
+// leave a core free): work that reads neither radiosity nor irradiance.
 void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<int>& faces,
                       bool refineSources, bool refineReceivers,
-                      const std::vector<LightRecord>& lights, bool coarseCorrection = false);
+                      const std::vector<LightRecord>& lights, bool coarseCorrection = false,
+                      const std::function<void()>& alongsideSweeps = {});
 
 // Mesh folding (Shaw 1997, "Hierarchical radiosity for dynamic
 // environments"): an empty journal for the AR lights `lights` (the ones an

@@ -25,12 +25,15 @@ struct SweepChange {
 };
 
 // Returns the element's new radiosity; records in `seen` the leaves below it.
-// add: SolverState::transportAdd; gathered: per element, the irradiance
-// gathered over its own links this sweep.
+// add: SolverState::transportAdd; gathered(e): the irradiance element e
+// gathers over its own links this sweep; published(e, b): e's new radiosity
+// b, once its subtree is done.
+template <class Gathered, class Published>
 Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& add,
-             const Rgb* gathered, int e, const Rgb& above, SweepChange& seen) {
+             const Gathered& gathered, const Published& published, int e, const Rgb& above,
+             SweepChange& seen) {
     Element& el = elements[e];
-    const Rgb h = above + gathered[e];
+    const Rgb h = above + gathered(e);
     Rgb b;
     if (el.leaf()) {
         el.irradiance = el.transportScale.cast<double>() * h;
@@ -45,7 +48,7 @@ Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& 
         Rgb emission = Rgb::Zero();
         const int first = el.firstChild;
         for (int c = first; c < first + 4; ++c) {
-            const Rgb bc = pushPull(elements, add, gathered, c, h, seen);
+            const Rgb bc = pushPull(elements, add, gathered, published, c, h, seen);
             const double w = elements[c].area / el.area;
             b += w * bc;
             emission += w * elements[c].emission.cast<double>();
@@ -53,6 +56,7 @@ Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& 
         elements[e].emission = emission.cast<float>();
     }
     elements[e].radiosity = b;
+    published(e, b);
     return b;
 }
 
@@ -123,8 +127,15 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena, bool gaussSeidel) {
         Rgb g = Rgb::Zero();
         const SolverState::GatherLink* l = st.gatherLinks.data() + st.gatherStart[i];
         const SolverState::GatherLink* end = st.gatherLinks.data() + st.gatherStart[i + 1];
-        for (; l != end; ++l) g += (l->weight * b[l->source]).cast<double>();
-        return g;
+        // Two sums, the even and the odd links: one add's latency per two
+        // links instead of one.
+        Rgb g2 = Rgb::Zero();
+        for (; end - l >= 2; l += 2) {
+            g += (l[0].weight * b[l[0].source]).cast<double>();
+            g2 += (l[1].weight * b[l[1].source]).cast<double>();
+        }
+        if (l != end) g += (l->weight * b[l->source]).cast<double>();
+        return Rgb(g + g2);
     };
     // What each element, then each cluster, gathers over its own links, and
     // what each cluster pushes down to the patches under it: its own and its
@@ -149,19 +160,15 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena, bool gaussSeidel) {
             tbb::parallel_for(range, f);
         }
     };
-    // Gauss-Seidel (serial sweeps only) goes root by root: a root's quadtree
-    // gathers, pushes and pulls, and the roots after it read its new
-    // radiosities. The clusters gather first, from the sweep's start. Same
-    // fixed point as Jacobi, in fewer sweeps.
+    // Gauss-Seidel (serial sweeps only): each element gathers as push-pull
+    // reaches it and its new radiosity is read from then on, by the rest of
+    // its quadtree and the roots after it. The clusters gather first, from
+    // the sweep's start. Same fixed point as Jacobi, in fewer sweeps.
     const bool inOrder = serial && gaussSeidel;
-    auto forTree = [&](auto& self, int e, const auto& f) -> void {
-        f(e);
-        const Element& el = st.elements[e];
-        if (el.leaf()) return;
-        for (int c = el.firstChild; c < el.firstChild + 4; ++c) self(self, c, f);
-    };
-    auto gatherTree = [&](int e) { gathered[e] = gather(e); };
-    auto publishTree = [&](int e) { b[e] = st.elements[e].radiosity.cast<float>(); };
+    auto gatheredNow = [&](int e) { return gather(e); };
+    auto publishNow = [&](int e, const Rgb& radiosity) { b[e] = radiosity.cast<float>(); };
+    auto gatheredBefore = [&](int e) -> const Rgb& { return gathered[e]; };
+    auto publishLater = [](int, const Rgb&) {};
     auto sweep = [&] {
         forRange(tbb::blocked_range<int>(0, n + nc, 1024),
                  [&](const tbb::blocked_range<int>& range) {
@@ -181,19 +188,19 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena, bool gaussSeidel) {
             const int p = st.clusters[c].parent;
             above[c] = (p >= 0 ? above[p] : Rgb::Zero()) + gathered[n + c];
         }
-        forRange(tbb::blocked_range<int>(0, st.numRoots, 16),
-                 [&](const tbb::blocked_range<int>& range) {
-                     for (int root = range.begin(); root < range.end(); ++root) {
-                         if (inOrder) forTree(forTree, root, gatherTree);
-                         const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
-                         const Rgb br = pushPull(st.elements, st.transportAdd, gathered.data(),
-                                                 root, h, change[root]);
-                         if (inOrder) forTree(forTree, root, publishTree);
-                         if (nc > 0) {
-                             rootPower[st.rootPosition[root] + 1] = st.elements[root].area * br;
-                         }
-                     }
-                 });
+        forRange(
+            tbb::blocked_range<int>(0, st.numRoots, 16), [&](const tbb::blocked_range<int>& range) {
+                for (int root = range.begin(); root < range.end(); ++root) {
+                    const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
+                    const Rgb br = inOrder ? pushPull(st.elements, st.transportAdd, gatheredNow,
+                                                      publishNow, root, h, change[root])
+                                           : pushPull(st.elements, st.transportAdd, gatheredBefore,
+                                                      publishLater, root, h, change[root]);
+                    if (nc > 0) {
+                        rootPower[st.rootPosition[root] + 1] = st.elements[root].area * br;
+                    }
+                }
+            });
         if (nc > 0) {
             // Cluster radiosity: the area mean of its roots'.
             for (size_t k = 1; k < rootPower.size(); ++k) rootPower[k] += rootPower[k - 1];

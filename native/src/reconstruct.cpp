@@ -37,12 +37,19 @@ Reconstruction::Reconstruction(const SolverState& st, tbb::task_arena& arena) : 
         boundaryOf_[e] = leaves++;
         addCorners(e);
     }
+    // Room for a light update's new leaves (as the solver keeps for its
+    // elements): growing these would move every boundary and rehash every
+    // corner, and the first touch of new pages is most of that cost here.
+    const size_t room = std::max<size_t>(1024, leaves / 32);
+    boundaries_.reserve(leaves + room);
     boundaries_.resize(leaves);
+    boundaryOf_.reserve(n + 4 * room);
+    corners_.reserve(corners_.size() + 4 * room);
     arena.execute([&] {
         tbb::parallel_for(tbb::blocked_range<int>(0, n, 64), [&](const tbb::blocked_range<int>& r) {
             RayFpuScope fpu;
             for (int e = r.begin(); e < r.end(); ++e) {
-                if (boundaryOf_[e] >= 0) boundaries_[boundaryOf_[e]] = buildBoundary(e);
+                if (boundaryOf_[e] >= 0) boundaries_[boundaryOf_[e]] = buildBoundary(e, true);
             }
         });
     });
@@ -81,26 +88,118 @@ void Reconstruction::freeSlot(int slot) {
     freeSlots_.push_back(slot);
 }
 
-void Reconstruction::update(tbb::task_arena& arena) {
+namespace {
+
+struct Box {
+    Vec3 lo, hi;
+    bool overlaps(const Box& o) const {
+        return (lo.array() <= o.hi.array()).all() && (hi.array() >= o.lo.array()).all();
+    }
+};
+
+Box boxOf(const Vec3* p, int count) {
+    Box b{p[0], p[0]};
+    for (int k = 1; k < count; ++k) {
+        b.lo = b.lo.cwiseMin(p[k]);
+        b.hi = b.hi.cwiseMax(p[k]);
+    }
+    return b;
+}
+
+// Boxes in a uniform grid of cells as large as the largest box, so each lies
+// in at most 8 cells: which of them a query box overlaps, in time for the
+// boxes near it rather than all of them.
+class BoxGrid {
+  public:
+    explicit BoxGrid(std::vector<Box> boxes) : boxes_(std::move(boxes)) {
+        all_ = boxes_.empty() ? Box{Vec3::Zero(), -Vec3::Ones()} : boxes_[0];
+        for (const Box& b : boxes_) {
+            cell_ = std::max(cell_, (b.hi - b.lo).maxCoeff());
+            all_.lo = all_.lo.cwiseMin(b.lo);
+            all_.hi = all_.hi.cwiseMax(b.hi);
+        }
+        if (!(cell_ > 0)) cell_ = 1;
+        for (int i = 0; i < static_cast<int>(boxes_.size()); ++i) {
+            forCells(boxes_[i], [&](const Cell& c) { cells_[c].push_back(i); });
+        }
+    }
+
+    bool overlapsAny(const Box& q) const {
+        if (!all_.overlaps(q)) return false;
+        const Eigen::Array3d span = ((q.hi - q.lo) / cell_).array() + 2;
+        if (span.prod() > 8.0 * boxes_.size()) {  // a query much larger than the boxes
+            for (const Box& b : boxes_) {
+                if (b.overlaps(q)) return true;
+            }
+            return false;
+        }
+        bool found = false;
+        forCells(q, [&](const Cell& c) {
+            if (found) return;
+            auto it = cells_.find(c);
+            if (it == cells_.end()) return;
+            for (int i : it->second) found = found || boxes_[i].overlaps(q);
+        });
+        return found;
+    }
+
+  private:
+    struct Cell {
+        std::int64_t x, y, z;
+        bool operator==(const Cell& o) const { return x == o.x && y == o.y && z == o.z; }
+    };
+    struct CellHash {
+        size_t operator()(const Cell& c) const {
+            return size_t(std::uint64_t(c.x) * 0x9E3779B97F4A7C15ull ^
+                          std::uint64_t(c.y) * 0xC2B2AE3D27D4EB4Full ^
+                          std::uint64_t(c.z) * 0x165667B19E3779F9ull);
+        }
+    };
+    template <class F>
+    void forCells(const Box& b, const F& f) const {
+        const Eigen::Array3d lo = (b.lo / cell_).array().floor(),
+                             hi = (b.hi / cell_).array().floor();
+        for (double x = lo.x(); x <= hi.x(); ++x)
+            for (double y = lo.y(); y <= hi.y(); ++y)
+                for (double z = lo.z(); z <= hi.z(); ++z)
+                    f(Cell{std::int64_t(x), std::int64_t(y), std::int64_t(z)});
+    }
+
+    std::vector<Box> boxes_;
+    Box all_;  // the bounds of them all
+    double cell_ = 0;
+    std::unordered_map<Cell, std::vector<int>, CellHash> cells_;
+};
+
+}  // namespace
+
+void Reconstruction::updateMesh(tbb::task_arena& arena) {
     const int before = static_cast<int>(boundaryOf_.size());
     const int n = static_cast<int>(st_.elements.size());
-    // The region that changed: the split leaves (their children cover the
+    // Where the mesh changed: the split leaves (their children cover the
     // same), the leaves folded away and the parents that are leaves again.
-    Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-    auto grow = [&](const Vec3& p) {
-        lo = lo.cwiseMin(p);
-        hi = hi.cwiseMax(p);
+    // Only the old leaves touching one of them can have a new boundary: a
+    // T-vertex more or less on an edge they share, or other partners at a
+    // corner.
+    std::vector<Box> changed;
+    const Vec3 pad = Vec3::Constant(4 * quantum_);
+    auto addChanged = [&](Box b) {
+        b.lo -= pad;
+        b.hi += pad;
+        changed.push_back(b);
     };
     // Leaves gone with their elements (mesh folding truncates the element
     // array): their own corners are kept in their boundaries.
     for (int e = n; e < before; ++e) {
         if (boundaryOf_[e] < 0) continue;
         const Boundary& b = boundaries_[boundaryOf_[e]];
+        std::vector<Vec3> own;
         for (size_t v = 0; v < b.position.size(); ++v) {
             if (!b.isCorner[v]) continue;
             removeCornerAt(e, b.position[v]);
-            grow(b.position[v]);
+            own.push_back(b.position[v]);
         }
+        if (!own.empty()) addChanged(boxOf(own.data(), static_cast<int>(own.size())));
         freeSlot(boundaryOf_[e]);
     }
     boundaryOf_.resize(n, -1);
@@ -108,7 +207,7 @@ void Reconstruction::update(tbb::task_arena& arena) {
     for (int e = 0; e < kept; ++e) {
         if (boundaryOf_[e] < 0 || st_.elements[e].leaf()) continue;
         removeCorners(e);
-        for (int k = 0; k < st_.elements[e].numCorners; ++k) grow(st_.elements[e].corners[k]);
+        addChanged(boxOf(st_.elements[e].corners, st_.elements[e].numCorners));
         freeSlot(boundaryOf_[e]);
         boundaryOf_[e] = -1;
     }
@@ -122,25 +221,14 @@ void Reconstruction::update(tbb::task_arena& arena) {
         addCorners(e);
         rebuild.push_back(e);
         queued[e] = 1;
-        if (e < kept) {
-            for (int k = 0; k < el.numCorners; ++k) grow(el.corners[k]);
-        }
+        if (e < kept) addChanged(boxOf(el.corners, el.numCorners));
     }
-    if (lo.x() <= hi.x()) {
-        const Vec3 pad = Vec3::Constant(4 * quantum_);
-        lo -= pad;
-        hi += pad;
+    if (!changed.empty()) {
+        const BoxGrid grid(std::move(changed));
         for (int e = 0; e < kept; ++e) {
             if (boundaryOf_[e] < 0 || queued[e]) continue;
             const Element& el = st_.elements[e];
-            bool touches = true;
-            Vec3 elo = el.corners[0], ehi = el.corners[0];
-            for (int k = 1; k < el.numCorners; ++k) {
-                elo = elo.cwiseMin(el.corners[k]);
-                ehi = ehi.cwiseMax(el.corners[k]);
-            }
-            for (int a = 0; a < 3; ++a) touches &= elo[a] <= hi[a] && ehi[a] >= lo[a];
-            if (touches) rebuild.push_back(e);
+            if (grid.overlapsAny(boxOf(el.corners, el.numCorners))) rebuild.push_back(e);
         }
     }
     arena.execute([&] {
@@ -149,11 +237,10 @@ void Reconstruction::update(tbb::task_arena& arena) {
                               RayFpuScope fpu;
                               for (size_t i = r.begin(); i < r.end(); ++i) {
                                   const int e = rebuild[i];
-                                  boundaries_[boundaryOf_[e]] = buildBoundary(e);
+                                  boundaries_[boundaryOf_[e]] = buildBoundary(e, false);
                               }
                           });
     });
-    refreshValues(arena);
 }
 
 Reconstruction::Key Reconstruction::key(const Vec3& p) const {
@@ -187,7 +274,7 @@ void Reconstruction::collectEdge(const Vec3& a, const Vec3& b, const Vec3& n, in
     collectEdge(m, b, n, depth + 1, pos);
 }
 
-Reconstruction::Boundary Reconstruction::buildBoundary(int li) const {
+Reconstruction::Boundary Reconstruction::buildBoundary(int li, bool values) const {
     const Element& leaf = st_.elements[li];
     Boundary b;
     for (int k = 0; k < leaf.numCorners; ++k) {
@@ -246,7 +333,7 @@ Reconstruction::Boundary Reconstruction::buildBoundary(int li) const {
         b.leaves.insert(b.leaves.end(), who[v].begin(), who[v].end());
         b.first.push_back(static_cast<int>(b.leaves.size()));
     }
-    computeValues(li, b);
+    if (values) computeValues(li, b);
     return b;
 }
 

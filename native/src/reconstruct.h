@@ -43,7 +43,15 @@ class Reconstruction {
     // changed ones (their T-vertices and averaging partners may have
     // changed), are rebuilt; every value is refreshed. Equivalent to
     // constructing anew, at a cost proportional to the changed region.
-    void update(tbb::task_arena& arena);
+    void update(tbb::task_arena& arena) {
+        updateMesh(arena);
+        refreshValues(arena);
+    }
+
+    // update() less the values: the boundaries, their vertices and who is
+    // averaged at each. It reads only the elements' geometry and tree, so it
+    // may run while a sweep changes their radiosity; refreshValues after.
+    void updateMesh(tbb::task_arena& arena);
 
     // The leaf of face `face` that contains x (or is nearest to it).
     int locateLeaf(int face, const Vec3& x) const;
@@ -92,7 +100,8 @@ class Reconstruction {
     bool hasCompatibleCorner(const Vec3& p, const Vec3& n) const;
     void collectEdge(const Vec3& a, const Vec3& b, const Vec3& n, int depth,
                      std::vector<Vec3>& pos) const;
-    Boundary buildBoundary(int leaf) const;
+    // Without values (update's) or with them (the constructor's).
+    Boundary buildBoundary(int leaf, bool values) const;
 
     const SolverState& st_;
     double quantum_ = 1;

@@ -526,137 +526,168 @@ void saveLinks(SolverState& st, int r) {
 }  // namespace
 
 bool refinePass(SolverState& st, tbb::task_arena& arena) {
-    // Receivers are the elements [0, n) and then the clusters.
+    // Receivers are the elements [0, n) and then the clusters: receiver i is
+    // node nodeOf(i). A pass decides for every receiver, or in a limited
+    // refinement for the candidates only; then everything it does costs in
+    // proportion to what it decided, not to the mesh (a light update's
+    // passes split a few hundred links of a mesh of any size).
     const int n = static_cast<int>(st.elements.size());
     const int nc = static_cast<int>(st.clusters.size());
     auto nodeOf = [n](int i) { return i < n ? i : ~(i - n); };
-    std::vector<std::vector<std::uint8_t>> actions(n + nc);
-    std::vector<std::atomic<std::uint8_t>> split(n);
-    for (auto& a : split) a.store(0, std::memory_order_relaxed);
-    std::atomic<bool> any{false};
-
-    // 1. Decide, per receiver (or per candidate).
     const int count = st.refineLimited ? static_cast<int>(st.refineCandidates.size()) : n + nc;
-    auto indexOf = [&](int j) {
+    auto receiverOf = [&](int j) {
         if (!st.refineLimited) return j;
         const int node = st.refineCandidates[j];
         return isCluster(node) ? n + ~node : node;
     };
+
+    // 1. Decide, per receiver (or per candidate): actions[j] for receiver
+    // receiverOf(j), one per link.
+    std::vector<std::vector<std::uint8_t>> actions(count);
+    // Whether a link splits its receiver or its source: the element to split.
+    auto splitTarget = [&](int ri, const Link& l, std::uint8_t action) {
+        if (action == kKeep || action == kSplitBoth) return -1;
+        const int target = action == kSplitReceiver ? ri : l.source;
+        // Clusters have their children already.
+        return !isCluster(target) && st.elements[target].leaf() ? target : -1;
+    };
+    // A full pass flags the elements to split as it decides (a list would
+    // need sorting); a limited one lists them after.
+    std::vector<std::atomic<std::uint8_t>> split(st.refineLimited ? 0 : n);
+    for (auto& a : split) a.store(0, std::memory_order_relaxed);
     arena.execute([&] {
-        tbb::parallel_for(
-            tbb::blocked_range<int>(0, count, 64), [&](const tbb::blocked_range<int>& range) {
-                for (int j = range.begin(); j < range.end(); ++j) {
-                    const int i = indexOf(j);
-                    const int ri = nodeOf(i);
-                    decideReceiver(st, ri, actions[i]);
-                    if (actions[i].empty()) continue;
-                    any.store(true, std::memory_order_relaxed);
-                    const auto& ls = nodeLinks(st, ri);
-                    for (size_t k = 0; k < ls.size(); ++k) {
-                        if (actions[i][k] == kKeep || actions[i][k] == kSplitBoth) continue;
-                        const int target = actions[i][k] == kSplitReceiver ? ri : ls[k].source;
-                        // Clusters have their children already.
-                        if (!isCluster(target)) split[target].store(1, std::memory_order_relaxed);
-                    }
-                }
-            });
+        tbb::parallel_for(tbb::blocked_range<int>(0, count, 64),
+                          [&](const tbb::blocked_range<int>& range) {
+                              for (int j = range.begin(); j < range.end(); ++j) {
+                                  const int ri = nodeOf(receiverOf(j));
+                                  decideReceiver(st, ri, actions[j]);
+                                  if (split.empty()) continue;
+                                  const auto& ls = nodeLinks(st, ri);
+                                  for (size_t k = 0; k < actions[j].size(); ++k) {
+                                      const int target = splitTarget(ri, ls[k], actions[j][k]);
+                                      if (target >= 0)
+                                          split[target].store(1, std::memory_order_relaxed);
+                                  }
+                              }
+                          });
     });
-    if (!any.load()) return false;
+    // The receivers with something to split, in receiver order (candidates
+    // are in no particular order), and the elements to split.
+    std::vector<int> work;
+    for (int j = 0; j < count; ++j) {
+        if (!actions[j].empty()) work.push_back(j);
+    }
+    if (work.empty()) return false;
+    if (st.refineLimited) {
+        std::sort(work.begin(), work.end(),
+                  [&](int a, int b) { return receiverOf(a) < receiverOf(b); });
+    }
     st.gatherStale = true;
+    std::vector<int> toSplit;
+    if (split.empty()) {
+        for (int j : work) {
+            const int ri = nodeOf(receiverOf(j));
+            const auto& ls = nodeLinks(st, ri);
+            for (size_t k = 0; k < actions[j].size(); ++k) {
+                const int target = splitTarget(ri, ls[k], actions[j][k]);
+                if (target >= 0) toSplit.push_back(target);
+            }
+        }
+        std::sort(toSplit.begin(), toSplit.end());
+        toSplit.erase(std::unique(toSplit.begin(), toSplit.end()), toSplit.end());
+    } else {
+        for (int e = 0; e < n; ++e) {
+            if (split[e].load(std::memory_order_relaxed)) toSplit.push_back(e);
+        }
+    }
 
     // 2. Create children serially, in element order. The arrays grow by
     // what this pass needs plus an eighth, not by doubling: at a million
     // faces the element array is 600 MB, and a doubled one held as much
     // again unused through the rest of the solve.
-    std::size_t splits = 0;
-    for (int e = 0; e < n; ++e) {
-        splits += split[e].load(std::memory_order_relaxed) && st.elements[e].leaf() ? 1 : 0;
-    }
-    const std::size_t need = st.elements.size() + 4 * splits;
+    const std::size_t need = st.elements.size() + 4 * toSplit.size();
     if (need > st.elements.capacity()) {
         st.elements.reserve(need + need / 8);
         st.links.reserve(need + need / 8);
     }
-    for (int e = 0; e < n; ++e) {
-        if (split[e].load(std::memory_order_relaxed) && st.elements[e].leaf()) {
-            subdivide(st.elements, e);
-            if (!st.refineSource.empty())
-                st.refineSource.resize(st.elements.size(), st.refineSource[e]);
+    for (int e : toSplit) {
+        subdivide(st.elements, e);
+        if (!st.refineSource.empty()) {
+            st.refineSource.resize(st.elements.size(), st.refineSource[e]);
         }
     }
     markContacts(st, n, static_cast<int>(st.elements.size()));
     st.links.resize(st.elements.size());
 
     // 3. Replace split links, per receiver. Receiver r's task writes only r's
-    // list and pushed[c] for r's own children c (whose only parent is r);
-    // pushed links join their receivers' lists after the parallel loop, since
-    // an older child may be a receiver being rewritten by another task.
-    std::vector<std::vector<Link>> pushed(st.elements.size()), pushedToClusters(nc);
-    auto pushTo = [&](int node) -> std::vector<Link>& {
-        return isCluster(node) ? pushedToClusters[~node] : pushed[node];
+    // list and pushed[w] (w: r's place in `work`): the links for r's own
+    // children, whose only parent is r. They join their receivers' lists
+    // after the parallel loop, since an older child may be a receiver being
+    // rewritten by another task.
+    struct Pushed {
+        int receiver;
+        Link link;
     };
+    std::vector<std::vector<Pushed>> pushed(work.size());
     // Only the receivers with something to split, one at a time: their
     // costs differ by orders of magnitude and bunch up in id order.
-    std::vector<int> work;
-    for (int i = 0; i < n + nc; ++i) {
-        if (!actions[i].empty()) work.push_back(i);
-    }
-    chunkedFor(st, arena, static_cast<int>(work.size()), 1,
-               [&](const tbb::blocked_range<int>& range) {
-                   RayFpuScope fpu;
-                   RayCounter rays;
-                   int kids[32], sourceKids[32];
-                   for (int w = range.begin(); w < range.end(); ++w) {
-                       const int i = work[w];
-                       const int ri = nodeOf(i);
-                       saveLinks(st, ri);  // this task owns ri's slot
-                       std::vector<Link>& list = nodeLinks(st, ri);
-                       std::vector<Link> kept;
-                       std::vector<Link> old = std::move(list);
-                       kept.reserve(old.size());
-                       for (size_t k = 0; k < old.size(); ++k) {
-                           const Link& l = old[k];
-                           Link nl;
-                           switch (actions[i][k]) {
-                               case kKeep:
-                                   kept.push_back(l);
-                                   break;
-                               case kSplitReceiver: {
-                                   const int m = nodeChildren(st, ri, kids);
-                                   for (int c = 0; c < m; ++c) {
-                                       if (makeNodeLink(st, kids[c], l.source, nl, rays))
-                                           pushTo(kids[c]).push_back(nl);
-                                   }
-                                   break;
-                               }
-                               case kSplitSource: {
-                                   const int m = nodeChildren(st, l.source, sourceKids);
-                                   for (int c = 0; c < m; ++c) {
-                                       if (makeNodeLink(st, ri, sourceKids[c], nl, rays))
-                                           kept.push_back(nl);
-                                   }
-                                   break;
-                               }
-                               case kSplitBoth: {
-                                   // A cluster's light onto itself: its children's onto
-                                   // each other (a planar patch does not see itself).
-                                   const int m = nodeChildren(st, ri, kids);
-                                   for (int a = 0; a < m; ++a) {
-                                       for (int b = 0; b < m; ++b) {
-                                           if (a == b && !isCluster(kids[a])) continue;
-                                           if (makeNodeLink(st, kids[a], kids[b], nl, rays))
-                                               pushTo(kids[a]).push_back(nl);
-                                       }
-                                   }
-                                   break;
-                               }
-                           }
-                       }
-                       list = std::move(kept);
-                   }
-                   st.rays += rays.count;
-                   st.rayNanoseconds += rays.nanoseconds;
-               });
+    chunkedFor(
+        st, arena, static_cast<int>(work.size()), 1, [&](const tbb::blocked_range<int>& range) {
+            RayFpuScope fpu;
+            RayCounter rays;
+            int kids[32], sourceKids[32];
+            for (int w = range.begin(); w < range.end(); ++w) {
+                const int j = work[w];
+                const int ri = nodeOf(receiverOf(j));
+                saveLinks(st, ri);  // this task owns ri's slot
+                std::vector<Link>& list = nodeLinks(st, ri);
+                std::vector<Link> kept;
+                std::vector<Link> old = std::move(list);
+                kept.reserve(old.size());
+                auto pushTo = [&](int node, const Link& l) { pushed[w].push_back({node, l}); };
+                for (size_t k = 0; k < old.size(); ++k) {
+                    const Link& l = old[k];
+                    Link nl;
+                    switch (actions[j][k]) {
+                        case kKeep:
+                            kept.push_back(l);
+                            break;
+                        case kSplitReceiver: {
+                            const int m = nodeChildren(st, ri, kids);
+                            for (int c = 0; c < m; ++c) {
+                                if (makeNodeLink(st, kids[c], l.source, nl, rays))
+                                    pushTo(kids[c], nl);
+                            }
+                            break;
+                        }
+                        case kSplitSource: {
+                            const int m = nodeChildren(st, l.source, sourceKids);
+                            for (int c = 0; c < m; ++c) {
+                                if (makeNodeLink(st, ri, sourceKids[c], nl, rays))
+                                    kept.push_back(nl);
+                            }
+                            break;
+                        }
+                        case kSplitBoth: {
+                            // A cluster's light onto itself: its children's onto
+                            // each other (a planar patch does not see itself).
+                            const int m = nodeChildren(st, ri, kids);
+                            for (int a = 0; a < m; ++a) {
+                                for (int b = 0; b < m; ++b) {
+                                    if (a == b && !isCluster(kids[a])) continue;
+                                    if (makeNodeLink(st, kids[a], kids[b], nl, rays))
+                                        pushTo(kids[a], nl);
+                                }
+                            }
+                            break;
+                        }
+                    }
+                }
+                list = std::move(kept);
+            }
+            st.rays += rays.count;
+            st.rayNanoseconds += rays.nanoseconds;
+        });
     auto addCandidate = [&](int node) {
         if (!st.refineLimited) return;
         std::uint8_t& flag =
@@ -672,24 +703,29 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
         for (int node : st.refineCandidates) {
             (isCluster(node) ? st.candidateCluster[~node] : st.candidateElement[node]) = 0;
         }
+        std::vector<int> changed;
+        changed.reserve(work.size());
+        for (int j : work) changed.push_back(nodeOf(receiverOf(j)));
         st.refineCandidates.clear();
         st.candidateElement.resize(st.elements.size(), 0);
-        for (int i : work) addCandidate(nodeOf(i));
+        for (int node : changed) addCandidate(node);
     }
-    for (size_t c = 0; c < pushed.size(); ++c) {
-        if (!pushed[c].empty()) {
-            saveLinks(st, static_cast<int>(c));
-            st.links[c].insert(st.links[c].end(), pushed[c].begin(), pushed[c].end());
-            addCandidate(static_cast<int>(c));
-        }
-    }
-    for (int c = 0; c < nc; ++c) {
-        if (!pushedToClusters[c].empty()) {
-            saveLinks(st, ~c);
-            st.clusterLinks[c].insert(st.clusterLinks[c].end(), pushedToClusters[c].begin(),
-                                      pushedToClusters[c].end());
-            addCandidate(~c);
-        }
+    // The pushed links, receiver by receiver in node order (elements, then
+    // clusters), each receiver's in the order they were made.
+    std::vector<Pushed> all;
+    for (const auto& p : pushed) all.insert(all.end(), p.begin(), p.end());
+    std::stable_sort(all.begin(), all.end(), [](const Pushed& a, const Pushed& b) {
+        // Elements (>= 0) first, in id order, then clusters (~c) in c order.
+        const bool ca = isCluster(a.receiver), cb = isCluster(b.receiver);
+        if (ca != cb) return cb;
+        return ca ? ~a.receiver < ~b.receiver : a.receiver < b.receiver;
+    });
+    for (size_t k = 0; k < all.size();) {
+        const int r = all[k].receiver;
+        saveLinks(st, r);
+        std::vector<Link>& list = nodeLinks(st, r);
+        for (; k < all.size() && all[k].receiver == r; ++k) list.push_back(all[k].link);
+        addCandidate(r);
     }
     return true;
 }

@@ -437,8 +437,19 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
             for (const LightRecord* l : refined) refineForLight(st, *l);
         }
         setFacesEmission(st, faces, impl_->lights);
+        // The reconstruction's mesh part (new boundaries where the mesh
+        // changed) runs beside the sweeps, once the refinement is done; a
+        // fold followed by new splits reuses the folded ids: built anew
+        // after.
+        Reconstruction& recon = *impl_->reconstruction;
+        auto meshChanged = [&] { return folded || st.elements.size() != elementsAtStart; };
+        auto rebuildRecon = [&] { return folded && st.elements.size() > elementsAtStart; };
+        auto reconMesh = [&] {
+            if (meshChanged() && !rebuildRecon()) recon.updateMesh(arena);
+        };
         incrementalSolve(st, arena, faces, ar, impl_->refineReceivers, impl_->lights,
-                         method == UpdateMethod::kFE);
+                         method == UpdateMethod::kFE,
+                         ar || folded ? std::function<void()>(reconMesh) : nullptr);
         st.journal = nullptr;
         if (ar && (st.elements.size() > elementsAtStart || journal.changed())) {
             // Foldable once the lights it refined for are all gone.
@@ -455,15 +466,10 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
             }
         }
         countStats(st, st.stats);
-        if (folded && st.elements.size() > elementsAtStart) {
-            // Folded, then split again: new elements reuse the folded ones' ids.
+        if (rebuildRecon()) {
             impl_->reconstruction = std::make_unique<Reconstruction>(st, arena);
-        } else if (folded) {
-            impl_->reconstruction->update(arena);  // fewer elements: the folded region
-        } else if (st.elements.size() == elementsAtStart) {
-            impl_->reconstruction->refreshValues(arena);  // same mesh: values only
         } else {
-            impl_->reconstruction->update(arena);  // split elements: the changed region
+            recon.refreshValues(arena);  // the mesh part ran beside the sweeps
         }
     }
     SolverStats& s = impl_->state->stats;
