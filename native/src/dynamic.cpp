@@ -246,13 +246,16 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     s.refineSource.clear();
     s.clusterRefineSource.clear();
     constexpr int kMaxSweeps = 5000;
-    // Jacobi sweeps. Their change shrinks geometrically, alternating between
+    // The sweeps' change shrinks geometrically. Jacobi's alternates between
     // two ratios (light going back and forth between facing walls: the
     // eigenvalues of rho F come in +- pairs), so over two sweeps it shrinks by
-    // one ratio. Once two successive two-sweep ratios agree, the rest of the
-    // geometric series along the last two sweeps' step is added at once
-    // (Aitken's extrapolation). Sweeps go on until the change is under the
-    // tolerance, so the fixed point is the same.
+    // one ratio; Gauss-Seidel's by one ratio a sweep. Once two successive
+    // ratios (over two sweeps, or one) agree, the rest of the geometric
+    // series along the step they span is added at once (Aitken's
+    // extrapolation). Sweeps go on until the change is under the tolerance,
+    // so the fixed point is the same. On the paper's FE step 1 the one-sweep
+    // ratio settles at 0.31 after 5 sweeps (the two-sweep one after 6): 6
+    // sweeps instead of 7.
     auto converge = [&] {
         std::vector<Rgb> older, old;  // radiosities two sweeps and one sweep back
         std::vector<Rgb> olderClusters, oldClusters;
@@ -263,7 +266,7 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
             for (size_t c = 0; c < s.clusters.size(); ++c) bc[c] = s.clusters[c].radiosity;
         };
         double changes[3] = {0, 0, 0};  // this sweep's, the previous, the one before
-        double ratio = 0;               // the last two-sweep ratio
+        double ratio = 0;               // the last ratio
         int sweeps = 0, extrapolations = 0;
         double change = s.settings.tolerance;
         while (sweeps < kMaxSweeps && change >= s.settings.tolerance) {
@@ -276,18 +279,21 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
             change = gatherChange(s, arena);
             ++sweeps;
             changes[2] = changes[1], changes[1] = changes[0], changes[0] = change;
-            if (change < s.settings.tolerance || !(changes[2] > 0)) continue;
-            const double r = changes[0] / changes[2];
+            const int span = sweepsInOrder(s) ? 1 : 2;
+            if (change < s.settings.tolerance || !(changes[span] > 0)) continue;
+            const double r = changes[0] / changes[span];
             if (mayExtrapolate && ratio > 0 && std::abs(r - ratio) < kStableRatio * r &&
                 r < kMaxExtrapolatedRatio) {
                 const double w = r / (1 - r);
+                const std::vector<Rgb>& from = span == 1 ? old : older;
+                const std::vector<Rgb>& fromClusters = span == 1 ? oldClusters : olderClusters;
                 for (size_t e = 0; e < s.elements.size(); ++e) {
                     Element& el = s.elements[e];
-                    el.radiosity += w * (el.radiosity - older[e]);
+                    el.radiosity += w * (el.radiosity - from[e]);
                 }
                 for (size_t c = 0; c < s.clusters.size(); ++c) {
                     Cluster& cl = s.clusters[c];
-                    cl.radiosity += w * (cl.radiosity - olderClusters[c]);
+                    cl.radiosity += w * (cl.radiosity - fromClusters[c]);
                 }
                 ++extrapolations;
                 ratio = 0;

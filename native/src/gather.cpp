@@ -107,6 +107,10 @@ void buildGatherLinks(SolverState& st, tbb::task_arena& arena) {
 // at 365k-765k links (bench_scale, 10k faces) both were about the same.
 constexpr std::int64_t kSerialSweepLinks = 500000;
 
+bool sweepsInOrder(const SolverState& s) {
+    return static_cast<std::int64_t>(s.gatherLinks.size()) < kSerialSweepLinks;
+}
+
 double gatherSweep(SolverState& st, tbb::task_arena& arena, bool gaussSeidel) {
     const int n = static_cast<int>(st.elements.size());
     const int nc = static_cast<int>(st.clusters.size());
@@ -152,7 +156,7 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena, bool gaussSeidel) {
     rootPower.assign(nc > 0 ? st.clusterRoots.size() + 1 : 0, Rgb::Zero());
     // Each loop's iterations are independent: the serial and parallel sweeps
     // give the same numbers.
-    const bool serial = static_cast<std::int64_t>(st.gatherLinks.size()) < kSerialSweepLinks;
+    const bool serial = sweepsInOrder(st);
     auto forRange = [serial](const tbb::blocked_range<int>& range, const auto& f) {
         if (serial) {
             f(range);

@@ -254,4 +254,9 @@ void correctTransportForEmission(SolverState& s, tbb::task_arena& arena);
 // sweep) one root after the other, each reading the roots before it anew.
 double gatherSweep(SolverState& s, tbb::task_arena& arena, bool gaussSeidel = false);
 
+// Whether gatherSweep(s, arena, true) sweeps in order (Gauss-Seidel) as the
+// links stand: their change then shrinks by one ratio a sweep, without the
+// Jacobi sweeps' alternation.
+bool sweepsInOrder(const SolverState& s);
+
 }  // namespace hirad
