@@ -3,6 +3,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -90,19 +91,11 @@ void Reconstruction::freeSlot(int slot) {
 
 namespace {
 
-struct Box {
-    Vec3 lo, hi;
-    bool overlaps(const Box& o) const {
-        return (lo.array() <= o.hi.array()).all() && (hi.array() >= o.lo.array()).all();
-    }
-};
+using Box = Eigen::AlignedBox3d;
 
 Box boxOf(const Vec3* p, int count) {
-    Box b{p[0], p[0]};
-    for (int k = 1; k < count; ++k) {
-        b.lo = b.lo.cwiseMin(p[k]);
-        b.hi = b.hi.cwiseMax(p[k]);
-    }
+    Box b(p[0]);
+    for (int k = 1; k < count; ++k) b.extend(p[k]);
     return b;
 }
 
@@ -112,63 +105,50 @@ Box boxOf(const Vec3* p, int count) {
 class BoxGrid {
   public:
     explicit BoxGrid(std::vector<Box> boxes) : boxes_(std::move(boxes)) {
-        all_ = boxes_.empty() ? Box{Vec3::Zero(), -Vec3::Ones()} : boxes_[0];
         for (const Box& b : boxes_) {
-            cell_ = std::max(cell_, (b.hi - b.lo).maxCoeff());
-            all_.lo = all_.lo.cwiseMin(b.lo);
-            all_.hi = all_.hi.cwiseMax(b.hi);
+            cell_ = std::max(cell_, b.sizes().maxCoeff());
+            all_.extend(b);
         }
         if (!(cell_ > 0)) cell_ = 1;
         for (int i = 0; i < static_cast<int>(boxes_.size()); ++i) {
-            forCells(boxes_[i], [&](const Cell& c) { cells_[c].push_back(i); });
+            forCells(boxes_[i], [&](const GridKey& c) { cells_[c].push_back(i); });
         }
     }
 
     bool overlapsAny(const Box& q) const {
-        if (!all_.overlaps(q)) return false;
-        const Eigen::Array3d span = ((q.hi - q.lo) / cell_).array() + 2;
+        if (!all_.intersects(q)) return false;
+        const Eigen::Array3d span = (q.sizes() / cell_).array() + 2;
         if (span.prod() > 8.0 * boxes_.size()) {  // a query much larger than the boxes
             for (const Box& b : boxes_) {
-                if (b.overlaps(q)) return true;
+                if (b.intersects(q)) return true;
             }
             return false;
         }
         bool found = false;
-        forCells(q, [&](const Cell& c) {
+        forCells(q, [&](const GridKey& c) {
             if (found) return;
             auto it = cells_.find(c);
             if (it == cells_.end()) return;
-            for (int i : it->second) found = found || boxes_[i].overlaps(q);
+            for (int i : it->second) found = found || boxes_[i].intersects(q);
         });
         return found;
     }
 
   private:
-    struct Cell {
-        std::int64_t x, y, z;
-        bool operator==(const Cell& o) const { return x == o.x && y == o.y && z == o.z; }
-    };
-    struct CellHash {
-        size_t operator()(const Cell& c) const {
-            return size_t(std::uint64_t(c.x) * 0x9E3779B97F4A7C15ull ^
-                          std::uint64_t(c.y) * 0xC2B2AE3D27D4EB4Full ^
-                          std::uint64_t(c.z) * 0x165667B19E3779F9ull);
-        }
-    };
     template <class F>
     void forCells(const Box& b, const F& f) const {
-        const Eigen::Array3d lo = (b.lo / cell_).array().floor(),
-                             hi = (b.hi / cell_).array().floor();
+        const Eigen::Array3d lo = (b.min() / cell_).array().floor();
+        const Eigen::Array3d hi = (b.max() / cell_).array().floor();
         for (double x = lo.x(); x <= hi.x(); ++x)
             for (double y = lo.y(); y <= hi.y(); ++y)
                 for (double z = lo.z(); z <= hi.z(); ++z)
-                    f(Cell{std::int64_t(x), std::int64_t(y), std::int64_t(z)});
+                    f(GridKey{std::int64_t(x), std::int64_t(y), std::int64_t(z)});
     }
 
     std::vector<Box> boxes_;
-    Box all_;  // the bounds of them all
+    Box all_;  // the bounds of them all (empty to start)
     double cell_ = 0;
-    std::unordered_map<Cell, std::vector<int>, CellHash> cells_;
+    std::unordered_map<GridKey, std::vector<int>, GridKeyHash> cells_;
 };
 
 }  // namespace
@@ -184,8 +164,8 @@ void Reconstruction::updateMesh(tbb::task_arena& arena) {
     std::vector<Box> changed;
     const Vec3 pad = Vec3::Constant(4 * quantum_);
     auto addChanged = [&](Box b) {
-        b.lo -= pad;
-        b.hi += pad;
+        b.min() -= pad;
+        b.max() += pad;
         changed.push_back(b);
     };
     // Leaves gone with their elements (mesh folding truncates the element

@@ -19,6 +19,20 @@
 
 namespace hirad {
 
+// A cell of an integer grid (quantized coordinates), and its hash.
+struct GridKey {
+    std::int64_t x, y, z;
+    bool operator==(const GridKey& o) const { return x == o.x && y == o.y && z == o.z; }
+};
+struct GridKeyHash {
+    size_t operator()(const GridKey& k) const {
+        std::uint64_t h = std::uint64_t(k.x) * 0x9E3779B97F4A7C15ull;
+        h ^= std::uint64_t(k.y) * 0xC2B2AE3D27D4EB4Full + (h << 6) + (h >> 2);
+        h ^= std::uint64_t(k.z) * 0x165667B19E3779F9ull + (h << 6) + (h >> 2);
+        return size_t(h);
+    }
+};
+
 class Reconstruction {
   public:
     // Precomputes every leaf's boundary values (parallel in `arena`).
@@ -60,18 +74,8 @@ class Reconstruction {
     std::size_t boundarySlots() const { return boundaries_.size(); }
 
   private:
-    struct Key {
-        std::int64_t x, y, z;
-        bool operator==(const Key& o) const { return x == o.x && y == o.y && z == o.z; }
-    };
-    struct KeyHash {
-        size_t operator()(const Key& k) const {
-            std::uint64_t h = std::uint64_t(k.x) * 0x9E3779B97F4A7C15ull;
-            h ^= std::uint64_t(k.y) * 0xC2B2AE3D27D4EB4Full + (h << 6) + (h >> 2);
-            h ^= std::uint64_t(k.z) * 0x165667B19E3779F9ull + (h << 6) + (h >> 2);
-            return size_t(h);
-        }
-    };
+    using Key = GridKey;
+    using KeyHash = GridKeyHash;
     // A leaf's boundary: its corners with the T-vertices between them, in
     // order, with the averaged irradiance at each; and the value at its
     // centroid (the mean of its corners' values).
