@@ -330,34 +330,20 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     s.stats.lastChange = change;
 }
 
-bool ArJournal::changed() const {
-    for (const auto* flags : {&saved, &clusterSaved}) {
-        for (std::uint8_t k : *flags) {
-            if (k) return true;
-        }
-    }
-    return false;
-}
-
 ArJournal beginJournal(const SolverState& s, const std::vector<int>& lights) {
     ArJournal j;
     j.lights = lights;
     j.elementsBefore = static_cast<int>(s.elements.size());
     j.saved.assign(s.elements.size(), 0);
-    j.oldLinks.resize(s.elements.size());
     j.clusterSaved.assign(s.clusters.size(), 0);
-    j.oldClusterLinks.resize(s.clusters.size());
     return j;
 }
 
 void foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& lights) {
     const int before = j.elementsBefore;
     s.gatherStale = true;
-    for (int r = 0; r < before; ++r) {
-        if (j.saved[r]) s.links[r] = std::move(j.oldLinks[r]);
-    }
-    for (size_t c = 0; c < j.clusterSaved.size(); ++c) {
-        if (j.clusterSaved[c]) s.clusterLinks[c] = std::move(j.oldClusterLinks[c]);
+    for (ArJournal::SavedList& l : j.lists) {
+        (isCluster(l.node) ? s.clusterLinks[~l.node] : s.links[l.node]) = std::move(l.links);
     }
     std::vector<int> faces;
     for (int e = 0; e < before; ++e) {

@@ -508,19 +508,20 @@ void linkRoots(SolverState& st, tbb::task_arena& arena) {
 
 namespace {
 
-// Keeps node r's link list in the journal before its first change.
+// Keeps node r's link list in the journal before its first change. Not
+// thread safe: call it serially.
 void saveLinks(SolverState& st, int r) {
     ArJournal* j = st.journal;
     if (j == nullptr) return;
     if (isCluster(r)) {
         if (j->clusterSaved[~r]) return;
         j->clusterSaved[~r] = 1;
-        j->oldClusterLinks[~r] = st.clusterLinks[~r];
+        j->lists.push_back({r, st.clusterLinks[~r]});
         return;
     }
     if (r >= j->elementsBefore || j->saved[r]) return;
     j->saved[r] = 1;
-    j->oldLinks[r] = st.links[r];
+    j->lists.push_back({r, st.links[r]});
 }
 
 }  // namespace
@@ -629,6 +630,7 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
         Link link;
     };
     std::vector<std::vector<Pushed>> pushed(work.size());
+    for (int j : work) saveLinks(st, nodeOf(receiverOf(j)));
     // Only the receivers with something to split, one at a time: their
     // costs differ by orders of magnitude and bunch up in id order.
     chunkedFor(
@@ -639,7 +641,6 @@ bool refinePass(SolverState& st, tbb::task_arena& arena) {
             for (int w = range.begin(); w < range.end(); ++w) {
                 const int j = work[w];
                 const int ri = nodeOf(receiverOf(j));
-                saveLinks(st, ri);  // this task owns ri's slot
                 std::vector<Link>& list = nodeLinks(st, ri);
                 std::vector<Link> kept;
                 std::vector<Link> old = std::move(list);

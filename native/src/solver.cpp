@@ -316,10 +316,14 @@ std::unique_ptr<SolverState> solveFromScratch(const Scene& scene, const SolverSe
     // updates' new nodes (see kUpdateRoom).
     for (auto& l : st->links) l.shrink_to_fit();
     for (auto& l : st->clusterLinks) l.shrink_to_fit();
-    st->gatherLinks.shrink_to_fit();
     const size_t room = std::max(kUpdateRoom, st->elements.size() / kUpdateRoomDivisor);
     keepRoom(st->links, room);
     keepRoom(st->elements, room);
+    // The sweeps' copy of the links likewise, for the links an update adds:
+    // an update's first sweep rebuilds it in place rather than into fresh
+    // pages (a Cornell-box AR add makes about 2,000 links; in a new process
+    // its first sweep took 170 page faults, about 2 ms here, to rebuild it).
+    keepRoom(st->gatherLinks, std::max(kUpdateRoom, st->gatherLinks.size() / kUpdateRoomDivisor));
     SolverStats& s = st->stats;
     countStats(*st, s);
     s.rayCpuSeconds = 1e-9 * double(st->rayNanoseconds.load());

@@ -102,11 +102,16 @@ constexpr std::uint8_t kRefineBoth = 2;
 struct ArJournal {
     std::vector<int> lights;  // the ids the update added
     int elementsBefore = 0;
-    std::vector<std::uint8_t> saved;          // per old element: its list is kept below
-    std::vector<std::vector<Link>> oldLinks;  // per old element, when saved
-    std::vector<std::uint8_t> clusterSaved;   // the same for the clusters' link lists
-    std::vector<std::vector<Link>> oldClusterLinks;
-    bool changed() const;
+    std::vector<std::uint8_t> saved;         // per old element: its list is kept below
+    std::vector<std::uint8_t> clusterSaved;  // the same for the clusters' link lists
+    // The lists as they were, only those the update changed (a journal is
+    // kept per AR update: a copy per element would be 24 bytes an element).
+    struct SavedList {
+        int node;  // element id, or ~cluster
+        std::vector<Link> links;
+    };
+    std::vector<SavedList> lists;
+    bool changed() const { return !lists.empty(); }
 };
 
 // SolverState::emissionChangedFaces: a face's emission changed since the

@@ -58,8 +58,11 @@ def test_stats_memory(room):
     # resident set holds them both.
     s = builders.solve(room, min_area=1e-3)
     st = s.stats()
-    # After a solve the lists hold no slack: exactly a Link and a GatherLink per link.
-    assert st["bytes_per_link"] == 16.0 + 8.0
+    # After a solve the lists hold no slack: exactly a Link per link, and a GatherLink
+    # per link with room for an update's new links (solver.cpp's kUpdateRoom: 1/32 more,
+    # at least 1,024).
+    links = st["links"]
+    assert st["link_bytes"] == 16 * links + 8 * (links + max(1024, links // 32))
     assert st["bytes_per_element"] >= 8 * (6 * 3 + 3 * 3) + 4 * 3 * 3
     assert st["link_bytes"] == pytest.approx(st["bytes_per_link"] * st["links"])
     assert st["element_bytes"] == pytest.approx(st["bytes_per_element"] * st["elements"])
