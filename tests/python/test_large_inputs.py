@@ -395,7 +395,10 @@ CLUSTERED_LOSS = (
     "clustered, 1,824 faces: absorbed / emitted 0.948 (unclustered 0.989, with 22 times "
     "the links). The shortfall is on the room's walls (0.807 of the emitted power against "
     "0.845), the lit wall most (0.098 against 0.113); the boxes and their hidden faces "
-    "absorb what they do unclustered. Not diagnosed further")
+    "absorb what they do unclustered. Each box that stands on or cuts through a surface "
+    "costs the clustered solve 1-2% over the whole room (one box on the floor: 0.983 "
+    "against 0.999); not the correction's closure cap or clamp, nor the cluster sources' "
+    "visibility samples (2026-12-20)")
 
 
 @pytest.mark.parametrize("n, clustering", [(8, False), (8, True), pytest.param(
