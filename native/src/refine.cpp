@@ -364,6 +364,21 @@ LinkError clusterLinkError(const SolverState& st, int r, const Link& l) {
     const bool shadow = (l.visibility > 0 && l.visibility < 1) || l.horizon;
     const double u =
         shadow ? 1.0 : std::min(1.0, double(std::max(l.receiverVariation, l.sourceVariation)));
+    if (isCluster(s) && splitS && !st.clusterMaxRadiosity.empty()) {
+        // A source cluster sends its mean radiosity, right only where the
+        // kernel is the same across it: a lamp among dark ceiling patches
+        // lights the floor below more than the ceiling's mean does. The error
+        // of the mean is at most the kernel's variation across the source
+        // times how far its brightest part is above the mean. Without this
+        // term the clustered 16 x 16 room's lamp delivered 96.5% of its power
+        // (all-pairs 100.0%) and the room absorbed 0.992 of what it emitted;
+        // with it 100.6% and 0.997.
+        const double spread = st.clusterMaxRadiosity[~s] - nodeRadiosity(st, s).maxCoeff();
+        const double nonUniform = nodeReflectance(st, r).maxCoeff() * spread * nodeArea(st, r) *
+                                  std::min(1.0, nodeArea(st, s) / (M_PI * gap * gap)) *
+                                  std::min(1.0, double(l.sourceVariation));
+        if (nonUniform > bound * u) return {nonUniform, kSplitSource, 0.0};
+    }
     if (shadow && splitR && !isCluster(r) && st.elements[r].contact) {
         // A patch that another surface stands on or cuts through, partly
         // seen: the shadow's edge is likely the contact line across it (a
@@ -524,9 +539,26 @@ void saveLinks(SolverState& st, int r) {
     j->lists.push_back({r, st.links[r]});
 }
 
+// SolverState::clusterMaxRadiosity from the nodes' current radiosity.
+void updateClusterMaxRadiosity(SolverState& st) {
+    const int nc = static_cast<int>(st.clusters.size());
+    st.clusterMaxRadiosity.assign(nc, 0.0);
+    for (int c = nc - 1; c >= 0; --c) {  // children after their parents
+        const Cluster& cl = st.clusters[c];
+        double m = 0;
+        for (int k = cl.firstChild; k < cl.firstChild + cl.numChildren; ++k) {
+            const int child = st.clusterChildren[k];
+            m = std::max(m, isCluster(child) ? st.clusterMaxRadiosity[~child]
+                                             : st.elements[child].radiosity.maxCoeff());
+        }
+        st.clusterMaxRadiosity[c] = m;
+    }
+}
+
 }  // namespace
 
 bool refinePass(SolverState& st, tbb::task_arena& arena) {
+    updateClusterMaxRadiosity(st);
     // Receivers are the elements [0, n) and then the clusters: receiver i is
     // node nodeOf(i). A pass decides for every receiver, or in a limited
     // refinement for the candidates only; then everything it does costs in

@@ -85,7 +85,7 @@ void countStats(const SolverState& st, SolverStats& s) {
         st.clusterRootShapes.capacity() * sizeof(SolverState::RootShape) +
         st.gatherStart.capacity() * sizeof(std::int64_t) +
         (st.baseEmission.capacity() + st.transportAdd.capacity()) * sizeof(Eigen::Array3f) +
-        st.emissionChangedFaces.capacity());
+        st.clusterMaxRadiosity.capacity() * sizeof(double) + st.emissionChangedFaces.capacity());
     // A link is kept twice: as a Link on its receiver (for refinement and
     // updates) and as a GatherLink (what sweeps read).
     s.linkBytes =

@@ -151,6 +151,10 @@ struct SolverState {
     std::vector<int> rootPosition;                  // per root patch: its index in clusterRoots
     std::vector<std::vector<Link>> clusterLinks;    // the links along which cluster c gathers
     std::vector<std::uint8_t> clusterRefineSource;  // as refineSource, per cluster
+    // Per cluster, the largest radiosity (max channel) of its children, as of
+    // the start of the refinement pass (refinePass): how far from uniform it
+    // sends (a lamp among dark patches).
+    std::vector<double> clusterMaxRadiosity;
 
     // The links as the gather reads them: per receiver (elements, then
     // clusters) the sources and F * V, side by side (8 bytes a link instead

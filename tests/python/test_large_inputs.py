@@ -392,13 +392,27 @@ def furnished():
 
 
 CLUSTERED_LOSS = (
-    "clustered, 1,824 faces: absorbed / emitted 0.948 (unclustered 0.989, with 22 times "
-    "the links). The shortfall is on the room's walls (0.807 of the emitted power against "
-    "0.845), the lit wall most (0.098 against 0.113); the boxes and their hidden faces "
-    "absorb what they do unclustered. Each box that stands on or cuts through a surface "
-    "costs the clustered solve 1-2% over the whole room (one box on the floor: 0.983 "
-    "against 0.999); not the correction's closure cap or clamp, nor the cluster sources' "
+    "clustered, 1,824 faces: absorbed / emitted 0.960 (unclustered 0.989, with 28 times "
+    "the links; 0.948 before non-uniform source clusters split, refine.cpp). The lamp "
+    "delivers all its power (1.004 of it, all-pairs 1.000); each box that stands on or cuts "
+    "through a surface still costs the clustered solve about 1% (one box on the floor: 0.989 "
+    "against 0.999). Not the correction's closure cap or clamp, nor the cluster sources' "
     "visibility samples (2026-12-20)")
+
+
+@pytest.mark.parametrize("clustering", [False, True])
+def test_lit_room_balances_energy(clustering):
+    # The empty closed room: every watt the lamp emits is absorbed somewhere. Measured,
+    # absorbed / emitted, 16 x 16 quads a side (1,536 faces): all-pairs 0.9962; clustered
+    # 0.9971, and 0.9918 before source clusters that hold a lamp among dark patches split
+    # for it (refine.cpp, clusterLinkError: the lamp delivered 96.5% of its power).
+    room, rho, e = lit_room(16)
+    scene = _hirad.Scene()
+    builders.add_arrays(scene, room, rho, e)
+    solver = builders.solve(scene, clustering=clustering, **SETTINGS)
+    ratio = absorbed_over_emitted(solver, face_areas(solver, scene), rho, e)
+    print(f"\nlit room, 1,536 faces, clustering={clustering}: absorbed / emitted {ratio:.4f}")
+    assert ratio == pytest.approx(1.0, abs=0.005)
 
 
 @pytest.mark.parametrize("n, clustering", [(8, False), (8, True), pytest.param(
@@ -406,8 +420,8 @@ CLUSTERED_LOSS = (
 def test_intersecting_boxes_balance_energy(furnished, n, clustering):
     # Nothing escapes the room and no lit face sees the back of another (only the hidden
     # ones do), so the absorbed power is the emitted power. Measured, absorbed / emitted:
-    # walls 8 x 8 (672 faces) unclustered 0.9874, clustered 0.9786; 16 x 16 (1,824 faces)
-    # unclustered 0.989 (16 s, not run), clustered 0.9475.
+    # walls 8 x 8 (672 faces) unclustered 0.9874, clustered 0.9819; 16 x 16 (1,824 faces)
+    # unclustered 0.989 (16 s, not run), clustered 0.9597.
     if n == 8:
         scene, rho, e, hidden, solver = furnished("boxes", clustering)
     else:
