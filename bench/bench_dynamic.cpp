@@ -29,7 +29,7 @@
 //           without the light's own (per-element constant) emission.
 // "vs base" is the "all" difference from the base solution: how much the lights matter.
 // "again" is the speedup of the same AR or FE update undone and redone (the fastest of
-// kRedo redos; see there): the update's own cost, without the first touch of memory.
+// kRedo redos; see there): the update's cost with its data warm.
 // "naive s+1" is naive again with the next seed (other shadow-ray jitter), compared with
 // naive: the floor, how far apart two equally valid ground truths are.
 // Everything runs in this process (the incremental solvers must live across steps), so
@@ -77,11 +77,10 @@ using namespace hirad::bench;
 using Clock = std::chrono::steady_clock;
 
 // Each AR or FE update is undone and redone this many times after it is measured;
-// the "again" column has the fastest redo. The first update after a solve writes
-// memory the process never touched before, and on this machine (a Firecracker VM)
-// a first-touched page costs about 12 us: the first sweep's rebuilt link copy took
-// 0.8 to 4.5 ms of an AR update. A redo shows the update's own cost, as a user's
-// next edits pay it.
+// the "again" column has the fastest redo. The measured update comes after the
+// step's naive solve and the other chains' updates: its data is cold (the pentagon's
+// AR refinement took 8.4 ms measured, 5.8 ms redone, the same links made, with almost
+// no page faults). A redo shows the cost a user's next edits pay.
 constexpr int kRedo = 2;
 
 double secondsSince(Clock::time_point t) {

@@ -310,24 +310,21 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         for (int f : faces) s.emissionChangedFaces[f] = kChangedFine;
     }
     correctTransportForEmission(s, arena);
-    if (!alongsideSweeps) {
-        s.stats.lastChange = converge();
-        return;
-    }
     // The pattern oneTBB documents for work beside the calling thread: the
     // group's task goes to the arena, whose other thread takes it (or this
     // one, at the wait). The group must be waited for, whatever happens.
     tbb::task_group group;
-    arena.execute([&] { group.run(alongsideSweeps); });
-    double change = 0;
+    if (alongsideSweeps) arena.execute([&] { group.run(alongsideSweeps); });
+    auto join = [&] {
+        if (alongsideSweeps) arena.execute([&] { group.wait(); });
+    };
     try {
-        change = converge();
+        s.stats.lastChange = converge();
     } catch (...) {
-        arena.execute([&] { group.wait(); });
+        join();
         throw;
     }
-    arena.execute([&] { group.wait(); });
-    s.stats.lastChange = change;
+    join();
 }
 
 ArJournal beginJournal(const SolverState& s, const std::vector<int>& lights) {

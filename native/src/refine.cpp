@@ -1012,7 +1012,6 @@ constexpr CorrectionReach kFineCorrection{0.15, 3.0}, kCoarseCorrection{0.5, 1.5
 // correction, gave AR 1.74% and FE 2.02% against naive on step 1, 2 levels
 // 1.76% and 2.07% in about two thirds of the time.
 constexpr int kCorrectionSourceDepth = 2;
-constexpr int kMaxParts = 1 << (2 * kCorrectionSourceDepth);
 
 }  // namespace
 
@@ -1183,20 +1182,10 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
     // the area, sum A dE and per channel sum A dE (c - centroid). From afar
     // the kernel's weights are linear across the source, and the moments
     // give exactFrom's weighted mean in O(1); nearer, the parts do.
-    // The parts side by side, coordinate by coordinate (their kernel weights
-    // are computed a few at a time: the correction's inner loop).
-    struct Parts {
-        std::vector<double> x, y, z, nx, ny, nz, area;
-        std::vector<Rgb> change;
-        int size() const { return static_cast<int>(x.size()); }
-        void push(const Element& part, const Rgb& d) {
-            x.push_back(part.centroid.x()), y.push_back(part.centroid.y());
-            z.push_back(part.centroid.z());
-            nx.push_back(part.normal.x()), ny.push_back(part.normal.y());
-            nz.push_back(part.normal.z());
-            area.push_back(part.area);
-            change.push_back(d);
-        }
+    struct Part {
+        Vec3 centroid, normal;
+        double area;
+        Rgb change;
     };
     struct Moments {
         double area = 0;
@@ -1207,13 +1196,13 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
     };
     std::vector<int> momentOf(n, -1);
     std::vector<Moments> moments;
-    Parts parts;
+    std::vector<Part> parts;
     for (int e = 0; e < n; ++e) {
         if (kind[e] != kVaryingChange) continue;
         const Element& src = st.elements[e];
         momentOf[e] = static_cast<int>(moments.size());
         Moments m;
-        m.firstPart = parts.size();
+        m.firstPart = static_cast<int>(parts.size());
         auto add = [&](auto& self, int c, int level) -> void {
             const Element& part = st.elements[c];
             if (!part.leaf() && level < kCorrectionSourceDepth) {
@@ -1223,7 +1212,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                 return;
             }
             const Rgb d = change(c);
-            parts.push(part, d);
+            parts.push_back({part.centroid, part.normal, part.area, d});
             m.partRadius = std::max(m.partRadius, std::sqrt(part.area / M_PI));
             m.area += part.area;
             m.first += part.area * d;
@@ -1232,7 +1221,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
             }
         };
         for (int c = src.firstChild; c < src.firstChild + 4; ++c) add(add, c, 1);
-        m.endPart = parts.size();
+        m.endPart = static_cast<int>(parts.size());
         moments.push_back(m);
     }
     arena.execute([&] {
@@ -1276,26 +1265,13 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                         }
                         return leafF() * mean;
                     }
-                    // kernelWeight's for each part, then their sum in order.
-                    const int first = m.firstPart, count = m.endPart - m.firstPart;
-                    double w[kMaxParts];
-                    const Vec3& c = leaf.centroid;
-                    const Vec3& nl = leaf.normal;
-                    for (int q = 0; q < count; ++q) {
-                        const int p = first + q;
-                        const double dx = parts.x[p] - c.x(), dy = parts.y[p] - c.y(),
-                                     dz = parts.z[p] - c.z();
-                        const double r2 = dx * dx + dy * dy + dz * dz;
-                        const double up = std::max(0.0, dx * nl.x() + dy * nl.y() + dz * nl.z());
-                        const double down = std::max(
-                            0.0, -(dx * parts.nx[p] + dy * parts.ny[p] + dz * parts.nz[p]));
-                        w[q] = up * down * parts.area[p] / (r2 * r2);
-                    }
                     Rgb t = Rgb::Zero();
                     double wsum = 0;
-                    for (int q = 0; q < count; ++q) {
-                        t += w[q] * parts.change[first + q];
-                        wsum += w[q];
+                    for (int p = m.firstPart; p < m.endPart; ++p) {
+                        const double w =
+                            kernelWeight(leaf, parts[p].centroid, parts[p].normal, parts[p].area);
+                        t += w * parts[p].change;
+                        wsum += w;
                     }
                     // Parts small enough for their point kernels (as
                     // leafFormFactor judges a source), seen from a leaf small

@@ -260,7 +260,8 @@ void correctTransportForEmission(SolverState& s, tbb::task_arena& arena);
 // gather.cpp: one sweep, gather along all links then push-pull (Hanrahan et
 // al. 1991, §3). Returns the largest radiosity change relative to the largest
 // radiosity. A Jacobi step, or with gaussSeidel and few links (a serial
-// sweep) one root after the other, each reading the roots before it anew.
+// sweep) a Gauss-Seidel one: each element gathers as push-pull reaches it,
+// reading the radiosities this sweep has already updated.
 double gatherSweep(SolverState& s, tbb::task_arena& arena, bool gaussSeidel = false);
 
 // Whether gatherSweep(s, arena, true) sweeps in order (Gauss-Seidel) as the
