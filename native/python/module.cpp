@@ -886,6 +886,16 @@ previous solution.)doc")
             "Mesh folding (on by default): removing a light that AR refined for puts the mesh "
             "back as it was before it, once every later AR light is gone too. Off keeps AR's "
             "refinement.")
+        .def(
+            "set_correction_by_parts",
+            [](PySolver& s, bool on) {
+                BusyGuard guard(s);
+                s.solver->setCorrectionByParts(on);
+            },
+            py::arg("on"),
+            "On by default: a light update re-evaluates the leaf transport correction for its "
+            "own faces only (unclustered scenes). Off re-evaluates it for every face changed "
+            "since the last solve: the reference the default is tested against.")
         .def("radiosity_at", &radiosityAt, py::arg("face_ids"), py::arg("points"),
              R"doc(Outgoing radiance (emission included) at world points on given faces.
 

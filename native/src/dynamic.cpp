@@ -224,7 +224,8 @@ int refineForLight(SolverState& s, const LightRecord& light) {
 void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<int>& faces,
                       bool refineSources, bool refineReceivers,
                       const std::vector<LightRecord>& lights, bool coarseCorrection,
-                      const std::function<void()>& alongsideSweeps) {
+                      const std::function<void()>& alongsideSweeps,
+                      const TransportUpdate* correction) {
     if (refineSources && !s.refineSource.empty()) {
         // The new nodes' links refine by the normal oracle now that they are
         // bright (§3.1); other quadtrees stay unless allowed. The oracle
@@ -309,7 +310,7 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     if (!coarseCorrection && !s.emissionChangedFaces.empty()) {
         for (int f : faces) s.emissionChangedFaces[f] = kChangedFine;
     }
-    correctTransportForEmission(s, arena);
+    correctTransportForEmission(s, arena, correction);
     // The pattern oneTBB documents for work beside the calling thread: the
     // group's task goes to the arena, whose other thread takes it (or this
     // one, at the wait). The group must be waited for, whatever happens.
@@ -336,8 +337,9 @@ ArJournal beginJournal(const SolverState& s, const std::vector<int>& lights) {
     return j;
 }
 
-void foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& lights) {
+std::vector<int> foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& lights) {
     const int before = j.elementsBefore;
+    std::vector<int> leavesAgain;
     s.gatherStale = true;
     for (ArJournal::SavedList& l : j.lists) {
         (isCluster(l.node) ? s.clusterLinks[~l.node] : s.links[l.node]) = std::move(l.links);
@@ -348,6 +350,7 @@ void foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& l
         if (el.firstChild >= before) {
             el.firstChild = -1;
             faces.push_back(el.face);
+            leavesAgain.push_back(e);
         }
     }
     s.elements.resize(before);
@@ -355,6 +358,7 @@ void foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& l
     std::sort(faces.begin(), faces.end());
     faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
     setFacesEmission(s, faces, lights);
+    return leavesAgain;
 }
 
 bool naiveFacePatches(const Scene& scene, int f, const std::vector<LightRecord>& lights,

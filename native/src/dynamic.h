@@ -54,10 +54,14 @@ int refineForLight(SolverState& s, const LightRecord& light);
 // correctTransportForEmission). alongsideSweeps, when given, runs in the
 // arena while the sweeps run (they are serial below kSerialSweepLinks, and
 // leave a core free): work that reads neither radiosity nor irradiance.
+// correction, when given, is the + pass of the update's transport
+// correction (its - pass ran before the update changed anything); without
+// it the correction is evaluated whole.
 void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<int>& faces,
                       bool refineSources, bool refineReceivers,
                       const std::vector<LightRecord>& lights, bool coarseCorrection = false,
-                      const std::function<void()>& alongsideSweeps = {});
+                      const std::function<void()>& alongsideSweeps = {},
+                      const TransportUpdate* correction = nullptr);
 
 // Mesh folding (Shaw 1997, "Hierarchical radiosity for dynamic
 // environments"): an empty journal for the AR lights `lights` (the ones an
@@ -68,8 +72,9 @@ ArJournal beginJournal(const SolverState& s, const std::vector<int>& lights);
 // Puts the mesh back as it was when journal j began: the old receivers' link
 // lists, the element prefix, leaves for the nodes split since; the faces
 // whose leaves came back get their emission invariant again. Radiosities are
-// left for the sweeps that follow.
-void foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& lights);
+// left for the sweeps that follow. Returns the elements that are leaves
+// again.
+std::vector<int> foldJournal(SolverState& s, ArJournal& j, const std::vector<LightRecord>& lights);
 
 // Naive: the root patches of face f split along the light polygons' edges,
 // so each lies wholly inside or outside every light (convex pieces, fan

@@ -19,6 +19,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <stdexcept>
 
 #include "cluster.h"
 #include "formfactor_internal.h"
@@ -1073,23 +1074,81 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     st.transportAdd.clear();
 }
 
-void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
+void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
+                                 const TransportUpdate* update) {
     // Each source at its face's reach: fine once an AR update changed the
-    // face, so that an FE update after AR ones leaves their lights as AR
-    // corrected them (a coarse pass moved them by 0.4%).
+    // face (until it is back at its base emission), so that an FE update
+    // after AR ones leaves their lights as AR corrected them (a coarse pass
+    // moved them by 0.4%).
     auto reachOf = [&](const Element& source) -> const CorrectionReach& {
         return st.emissionChangedFaces[source.face] == kChangedFine ? kFineCorrection
                                                                     : kCoarseCorrection;
     };
     const int known = static_cast<int>(st.baseEmission.size());
     if (known == 0) return;  // never normalized
+    // An update's part (TransportUpdate) splits the light by source face;
+    // a cluster's mixes faces.
+    if (update && !st.clusters.empty()) {
+        throw std::logic_error("correctTransportForEmission: an update's part needs no clusters");
+    }
+    const bool partial = update != nullptr;
+    const bool adding = !partial || update->sign > 0;
+    // The change from the emission before the update, not from the base.
+    const std::vector<Eigen::Array3f>* from = partial ? update->from : nullptr;
+    // Nothing recorded: the old part is nothing (the last pass found no
+    // change, or no link from one).
+    if (!adding && st.transportAdd.empty()) return;
+    auto inUpdate = [&](int face) { return !partial || update->faces[face] != 0; };
+    const int n = static_cast<int>(st.elements.size());
+    auto wholeLeaf = [&](int e) {
+        return !partial ||
+               (adding && (e >= update->firstNew ||
+                           (e < static_cast<int>(update->whole.size()) && update->whole[e] != 0)));
+    };
+    bool anyWhole = !partial;
+    for (int e = 0; adding && !anyWhole && e < n; ++e) {
+        anyWhole = st.elements[e].leaf() && wholeLeaf(e);
+    }
     // The element, or its nearest ancestor, as it was at the normalization
     // (an element added since lies inside one that was a leaf then).
     auto atBase = [&](int e) {
         while (e >= known) e = st.elements[e].parent;
         return e;
     };
-    const int n = static_cast<int>(st.elements.size());
+    // Before an adding pass: which of the faces it reads are back at their
+    // base emission. They lose their flag after it (no correction, no reach
+    // to keep); with no face off its base, no correction at all.
+    std::vector<int> atBaseFaces;
+    bool anyChanged = false;
+    std::vector<int> stack;
+    for (int f = 0; adding && f < st.scene.numFaces(); ++f) {
+        if (!st.emissionChangedFaces[f]) continue;
+        bool changed = !inUpdate(f);
+        if (!changed) {
+            stack.assign(st.faceNumRoots[f], 0);
+            for (int k = 0; k < st.faceNumRoots[f]; ++k) stack[k] = st.faceFirstRoot[f] + k;
+        }
+        while (!changed && !stack.empty()) {
+            const int e = stack.back();
+            stack.pop_back();
+            const Element& el = st.elements[e];
+            if (!el.leaf()) {
+                for (int c = el.firstChild; c < el.firstChild + 4; ++c) stack.push_back(c);
+            } else {
+                changed = (el.emission != st.baseEmission[atBase(e)]).any();
+            }
+        }
+        if (!changed) atBaseFaces.push_back(f);
+        anyChanged = anyChanged || changed;
+    }
+    auto finish = [&] {
+        for (int f : atBaseFaces) st.emissionChangedFaces[f] = 0;
+    };
+    if (adding && !anyChanged) {
+        st.transportAdd.clear();  // exactly the normalized solution's transport
+        finish();
+        return;
+    }
     // The change of emission on the changed faces (the leaves' own, the
     // interior nodes' area mean), and how it lies over each element: none
     // anywhere (most of a face with a small light on it: its links bring
@@ -1101,7 +1160,8 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
     auto classify = [&](auto& self, int e) -> void {
         const Element& el = st.elements[e];
         if (el.leaf()) {
-            delta[e] = (el.emission - st.baseEmission[atBase(e)]).cast<double>();
+            delta[e] =
+                (el.emission - (from ? (*from)[e] : st.baseEmission[atBase(e)])).cast<double>();
             kind[e] = (delta[e] != 0).any() ? kUniformChange : kNoChange;
             return;
         }
@@ -1119,7 +1179,8 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
     };
     delta.assign(n, Rgb::Zero());
     for (int f = 0; f < st.scene.numFaces(); ++f) {
-        if (!st.emissionChangedFaces[f]) continue;
+        // The faces the pass reads: the update's, unless a leaf is whole.
+        if (!st.emissionChangedFaces[f] || (!anyWhole && !inUpdate(f))) continue;
         for (int r = st.faceFirstRoot[f]; r < st.faceFirstRoot[f] + st.faceNumRoots[f]; ++r) {
             classify(classify, r);
         }
@@ -1170,12 +1231,22 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                 }
             });
     });
+    // The leaves' entries: all anew (whole), or the old ones, the new
+    // elements' zero.
+    if (!partial) {
+        st.transportAdd.assign(n, Eigen::Array3f::Zero());
+    } else if (adding) {
+        st.transportAdd.resize(n, Eigen::Array3f::Zero());
+        for (int e = 0; e < n; ++e) {
+            if (wholeLeaf(e)) st.transportAdd[e] = Eigen::Array3f::Zero();
+        }
+    }
     if (!anyActive.load()) {
-        st.transportAdd.clear();
+        if (!partial) st.transportAdd.clear();
+        finish();
         return;
     }
     auto visit = [&](int node) { return visitNode[isCluster(node) ? n + ~node : node] != 0; };
-    st.transportAdd.assign(n, Eigen::Array3f::Zero());
     // For a varying change, its parts as exactFrom weighs them (descendants
     // down to kCorrectionSourceDepth levels, or leaves) side by side, and
     // their area moments:
@@ -1228,7 +1299,13 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
         tbb::parallel_for(tbb::blocked_range<int>(0, n, 64), [&](const tbb::blocked_range<int>& r) {
             for (int li = r.begin(); li < r.end(); ++li) {
                 Element& leaf = st.elements[li];
-                if (!leaf.leaf()) continue;
+                if (!leaf.leaf() || li >= static_cast<int>(st.transportAdd.size())) continue;
+                // A whole leaf takes every changed source, the others the
+                // update's.
+                const bool whole = wholeLeaf(li);
+                auto take = [&](int source) {
+                    return nodeActive(source) && (whole || inUpdate(st.elements[source].face));
+                };
                 Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
                 const double leafRadius = nodeRadius(st, li);
                 // The leaf's mean form factor, from its centre when it is
@@ -1298,16 +1375,21 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena) {
                     exact += double(l.visibility) * clusterLightAt(st, leaf, leafRadius, budget,
                                                                    l.source, nodeDelta, nodeActive);
                 };
-                leafChainLight(st, li, change, nodeActive, leafFactor, exactOf, visit, fromCluster,
+                leafChainLight(st, li, change, take, leafFactor, exactOf, visit, fromCluster,
                                hierarchical, exact);
                 Eigen::Array3f add = Eigen::Array3f::Zero();
                 for (int c = 0; c < 3; ++c) {
                     add[c] = float(exact[c] - leaf.transportScale[c] * hierarchical[c]);
                 }
-                st.transportAdd[li] = add;
+                if (whole) {
+                    st.transportAdd[li] = add;
+                } else {
+                    st.transportAdd[li] += float(update->sign) * add;
+                }
             }
         });
     });
+    finish();
 }
 
 }  // namespace hirad

@@ -189,6 +189,7 @@ struct Solver::Impl {
     int nextLightId = 0;
     bool refineReceivers = false;
     bool foldOnRemove = true;
+    bool correctionByParts = true;
     // AR adds that can still be folded, oldest first (see setFoldOnRemove).
     std::vector<ArJournal> journals;
     bool hasLight(int id) const {
@@ -390,6 +391,8 @@ void facePlane(const Scene& scene, int f, Vec3& point, Vec3& normal, double& siz
 
 void Solver::setRefineReceivers(bool on) { impl_->refineReceivers = on; }
 
+void Solver::setCorrectionByParts(bool on) { impl_->correctionByParts = on; }
+
 void Solver::setFoldOnRemove(bool on) {
     impl_->foldOnRemove = on;
     if (!on) impl_->journals.clear();
@@ -400,6 +403,22 @@ std::vector<LightInfo> Solver::lights() const {
     for (const LightRecord& l : impl_->lights) out.push_back({l.id, l.face, l.kind, l.emission});
     return out;
 }
+
+// Whether an update on the faces flagged in `faces` leaves every face at its
+// base emission: no light left on them, no other face changed since the
+// normalization.
+namespace {
+bool lastLightsGone(const SolverState& st, const std::vector<LightRecord>& lights,
+                    const std::vector<std::uint8_t>& faces) {
+    for (const LightRecord& l : lights) {
+        if (faces[l.face]) return false;
+    }
+    for (size_t f = 0; f < faces.size(); ++f) {
+        if (!faces[f] && st.emissionChangedFaces[f]) return false;
+    }
+    return true;
+}
+}  // namespace
 
 // Applies impl_->lights (already changed) to the solution by `method`: the
 // lights on `faces` changed; `refined` are the lights added or changed (AR
@@ -423,17 +442,66 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
     } else {
         SolverState& st = *impl_->state;
         tbb::task_arena& arena = impl_->workers(st.stats.threads > 0 ? st.stats.threads : 1);
-        bool folded = false;
+        std::vector<ArJournal>& journals = impl_->journals;
+        // The journals a removal folds: the latest AR lights first, while
+        // they are gone.
+        size_t keep = journals.size();
         if (removed && impl_->foldOnRemove) {
-            // The latest AR lights first, while they are gone.
-            while (!impl_->journals.empty() && !impl_->hasAnyLight(impl_->journals.back().lights)) {
-                foldJournal(st, impl_->journals.back(), impl_->lights);
-                impl_->journals.pop_back();
-                folded = true;
+            while (keep > 0 && !impl_->hasAnyLight(journals[keep - 1].lights)) --keep;
+        }
+        const bool ar = method == UpdateMethod::kAR && !refined.empty();
+        // The transport correction by parts (TransportUpdate): the light of
+        // the faces' links out now, in once the update is done; the other
+        // faces' part stays. Evaluated whole instead where the update may
+        // change other faces' links or elements: clusters (a cluster link
+        // carries all its faces' light), receiver splits, a fold of elements
+        // on other faces.
+        TransportUpdate correction;
+        correction.faces.assign(st.scene.numFaces(), 0);
+        for (int f : faces) correction.faces[f] = 1;
+        bool byParts =
+            impl_->correctionByParts && st.clusters.empty() && !(ar && impl_->refineReceivers);
+        if (keep < journals.size()) {
+            for (size_t e = journals[keep].elementsBefore; byParts && e < st.elements.size(); ++e) {
+                byParts = correction.faces[st.elements[e].face] != 0;
             }
         }
+        // An update that changes no link, element or reach needs one pass
+        // (the correction is linear in the change of emission); the others
+        // two, the first before anything changes (none when the faces had
+        // no change yet).
+        // (AR's reach is the fine one: the same unless a face had FE's.)
+        bool oldPart = false, sameReach = true;
+        for (int f : faces) {
+            oldPart = oldPart || st.emissionChangedFaces[f] != 0;
+            sameReach = sameReach && st.emissionChangedFaces[f] != kChangedCoarse;
+        }
+        const bool samePart = method == UpdateMethod::kFE || sameReach;
+        std::vector<Eigen::Array3f> emissionBefore;
+        if (byParts && !ar && keep == journals.size() && samePart) {
+            emissionBefore.resize(st.elements.size());
+            for (size_t e = 0; e < st.elements.size(); ++e) {
+                emissionBefore[e] = st.elements[e].emission;
+            }
+            correction.from = &emissionBefore;
+        } else if (byParts && oldPart && !lastLightsGone(st, impl_->lights, correction.faces)) {
+            correction.sign = -1;
+            correctTransportForEmission(st, arena, &correction);
+            correction.sign = 1;
+        }
+        bool folded = false;
+        while (journals.size() > keep) {
+            for (int e : foldJournal(st, journals.back(), impl_->lights)) {
+                if (static_cast<size_t>(e) >= correction.whole.size()) {
+                    correction.whole.resize(e + 1, 0);
+                }
+                correction.whole[e] = 1;
+            }
+            journals.pop_back();
+            folded = true;
+        }
         const size_t elementsAtStart = st.elements.size();
-        const bool ar = method == UpdateMethod::kAR && !refined.empty();
+        correction.firstNew = static_cast<int>(elementsAtStart);
         ArJournal journal;
         if (ar) {
             journal = beginJournal(st, foldable);
@@ -453,7 +521,8 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
         };
         incrementalSolve(st, arena, faces, ar, impl_->refineReceivers, impl_->lights,
                          method == UpdateMethod::kFE,
-                         ar || folded ? std::function<void()>(reconMesh) : nullptr);
+                         ar || folded ? std::function<void()>(reconMesh) : nullptr,
+                         byParts ? &correction : nullptr);
         st.journal = nullptr;
         if (ar && (st.elements.size() > elementsAtStart || journal.changed())) {
             // Foldable once the lights it refined for are all gone.

@@ -245,6 +245,25 @@ void endLimitedRefinement(SolverState& s);
 // Called once refinement has stopped, and again after convergence.
 void normalizeTransport(SolverState& s, tbb::task_arena& arena);
 
+// One light update's part of the correction below: the light of the links
+// from the sources on the update's faces. Subtracted before the update
+// changes anything (sign -1) and added after it (sign +1), it moves
+// transportAdd from the old emission and links to the new ones as a whole
+// evaluation would, as long as the update changed no other face's links or
+// elements (see Solver::applyLightUpdate). The + pass evaluates whole the
+// leaves it did not see before: the update's new elements and those flagged
+// in `whole` (leaves again after a fold).
+struct TransportUpdate {
+    std::vector<std::uint8_t> faces;  // per face: its emission changes in this update
+    int sign = 1;
+    int firstNew = 0;                 // elements from here on are new
+    std::vector<std::uint8_t> whole;  // per element below firstNew (may be shorter: the rest 0)
+    // When set (per element), one pass alone: the change from this emission,
+    // the update's, for an update that changed no link, element or reach
+    // (the correction is linear in the change).
+    const std::vector<Eigen::Array3f>* from = nullptr;
+};
+
 // refine.cpp: the correction above for the emission changed since it ran
 // (light updates), without a full evaluation and linear in the change: each
 // leaf gets transportAdd = X(dE) - s H(dE), the light that the links from
@@ -254,8 +273,12 @@ void normalizeTransport(SolverState& s, tbb::task_arena& arena);
 // change keeps s. Call it after the emission changed, before the sweeps.
 // Faces flagged kChangedFine in emissionChangedFaces get the fine reach,
 // the others the coarse one: cheaper, further from the exact leaf light
-// (FE's; see CorrectionReach in refine.cpp).
-void correctTransportForEmission(SolverState& s, tbb::task_arena& arena);
+// (FE's; see CorrectionReach in refine.cpp). With `update`, only that
+// update's part (TransportUpdate), its cost that of the update's faces, not
+// of every face changed since the normalization. A + pass (or a whole one)
+// clears the flags of the faces found back at their base emission.
+void correctTransportForEmission(SolverState& s, tbb::task_arena& arena,
+                                 const TransportUpdate* update = nullptr);
 
 // gather.cpp: one sweep, gather along all links then push-pull (Hanrahan et
 // al. 1991, §3). Returns the largest radiosity change relative to the largest

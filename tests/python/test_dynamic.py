@@ -495,3 +495,67 @@ def test_update_stops_at_the_fixed_point(method):
     err = face_error(s.face_radiosity(), stopped, face_areas(s, scene))
     print(method, "B moved by", err)
     assert err < 2e-4
+
+
+@pytest.mark.parametrize("fold", [True, False])
+def test_correction_by_parts_equals_whole(fold):
+    # A light update re-evaluates the leaf transport correction for its own faces only
+    # (set_correction_by_parts, on by default): the old light of their links out, the new
+    # in. Against the whole evaluation of every changed face, over adds, changes and
+    # removals by AR and FE, several lights on one face, a mask, and an AR update with
+    # receiver splits (which is evaluated whole, the later ones by parts again): the same
+    # links, and the same radiosity but for the whole evaluation's choice of path per source
+    # node (uniform or varying change, as the total change lies over it). Measured: at most
+    # 3.6e-5 of the largest radiosity per element, 3.2e-6 per face; leaving out the old
+    # light (the - pass) made it 5.4e-2 (at the AR change of the pentagon).
+    scene, face = cornell()
+    parts, whole = solved(scene), solved(scene)
+    whole.set_correction_by_parts(False)
+    for s in (parts, whole):
+        s.set_fold_on_remove(fold)
+    small = 0.5 * BACK_QUAD + [50, 100, 0]  # overlaps the quad
+    small[:, 2] = BACK_QUAD[0, 2]
+    lamp = np.array([[100.0, 548.8, 100], [200, 548.8, 100], [200, 548.8, 200],
+                     [100, 548.8, 200]])
+    yy, xx = np.mgrid[0:32, 0:32]
+    mask = 0.8 * (((xx - 12) ** 2 + (yy - 20) ** 2) < 60)
+    uvs = np.array([[0.0, 0], [1, 0], [1, 1], [0, 1]])
+
+    def receivers(s, on, f):
+        s.set_refine_receivers(on)
+        return f()
+
+    steps = [
+        ("q", lambda s, ids: s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="ar")),
+        ("p", lambda s, ids: s.add_light(face["right_wall"], SIDE_PENTAGON, LIGHT, method="ar")),
+        ("f", lambda s, ids: s.add_light(face["back_wall"], small, 0.5 * LIGHT, method="fe")),
+        ("m", lambda s, ids: s.add_mask_light(face["floor"], mask, uvs, LIGHT, method="fe")),
+        ("c", lambda s, ids: receivers(s, True, lambda: s.add_light(
+            face["ceiling"], lamp, LIGHT, method="ar"))),
+        (None, lambda s, ids: receivers(s, False, lambda: s.set_light_emission(
+            ids["p"], 2 * LIGHT, method="ar"))),
+        (None, lambda s, ids: s.set_light_emission(ids["f"], 0.25 * LIGHT, method="fe")),
+        (None, lambda s, ids: s.remove_light(ids["q"], method="ar")),
+        (None, lambda s, ids: s.remove_light(ids["p"], method="ar")),
+        (None, lambda s, ids: s.remove_light(ids["c"], method="ar")),
+        (None, lambda s, ids: s.remove_light(ids["m"], method="fe")),
+        (None, lambda s, ids: s.remove_light(ids["f"], method="ar")),
+    ]
+    ids = {parts: {}, whole: {}}
+    worst = 0.0
+    for k, (name, step) in enumerate(steps):
+        for s in (parts, whole):
+            light = step(s, ids[s])
+            if name:
+                ids[s][name] = light
+        assert parts.stats()["links"] == whole.stats()["links"], k
+        assert parts.stats()["elements"] == whole.stats()["elements"], k
+        a, b = parts.elements()["radiosity"], whole.elements()["radiosity"]
+        diff = float(np.abs(a - b).max() / b.max())
+        face_diff = float(np.abs(parts.face_radiosity() - whole.face_radiosity()).max()
+                          / whole.face_radiosity().max())
+        worst = max(worst, diff)
+        assert diff < 2e-4, (k, diff)
+        assert face_diff < 2e-5, (k, face_diff)
+    assert parts.lights() == []
+    print("by parts vs whole: largest element difference", worst)

@@ -180,6 +180,15 @@ class Solver {
     // by default; off keeps every AR refinement (the mesh only grows).
     void setFoldOnRemove(bool on);
 
+    // A light update corrects the leaves' transport (see ElementInfo::
+    // transportScale) for the change on its own faces: the old light of
+    // their links out, the new in, the other faces' part kept, at a cost
+    // that does not grow with the lights already there. Unclustered scenes;
+    // an update that may change other faces' links (clusters, receiver
+    // splits, a fold of them) evaluates every face changed since the last
+    // solve, as this does when off (the reference for tests). On by default.
+    void setCorrectionByParts(bool on);
+
     const SolverStats& stats() const;
     const SolverSettings& settings() const;
 
