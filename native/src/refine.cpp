@@ -1253,27 +1253,30 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
     // the area, sum A dE and per channel sum A dE (c - centroid). From afar
     // the kernel's weights are linear across the source, and the moments
     // give exactFrom's weighted mean in O(1); nearer, the parts do.
-    struct Part {
-        Vec3 centroid, normal;
-        double area;
-        Rgb change;
+    // The parts go four to a pack, in float, their centroids relative to
+    // the source's (exact enough for a weight, whatever the scene's
+    // coordinates): exactOf weighs four at once (SSE), the last pack padded
+    // with parts of no area.
+    struct PartPack {
+        Eigen::Array4f x, y, z, nx, ny, nz, area, r, g, b;
     };
     struct Moments {
         double area = 0;
         Rgb first = Rgb::Zero();
         Eigen::Matrix3d second = Eigen::Matrix3d::Zero();  // column c: channel c
-        int firstPart = 0, endPart = 0;
+        int firstPack = 0, endPack = 0;
         double partRadius = 0;  // of the largest part, sqrt(A / pi)
     };
     std::vector<int> momentOf(n, -1);
     std::vector<Moments> moments;
-    std::vector<Part> parts;
+    std::vector<PartPack, Eigen::aligned_allocator<PartPack>> packs;
     for (int e = 0; e < n; ++e) {
         if (kind[e] != kVaryingChange) continue;
         const Element& src = st.elements[e];
         momentOf[e] = static_cast<int>(moments.size());
         Moments m;
-        m.firstPart = static_cast<int>(parts.size());
+        m.firstPack = static_cast<int>(packs.size());
+        int inPack = 4;  // parts in the last pack
         auto add = [&](auto& self, int c, int level) -> void {
             const Element& part = st.elements[c];
             if (!part.leaf() && level < kCorrectionSourceDepth) {
@@ -1283,7 +1286,25 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
                 return;
             }
             const Rgb d = change(c);
-            parts.push_back({part.centroid, part.normal, part.area, d});
+            if (inPack == 4) {
+                PartPack empty;
+                for (Eigen::Array4f* a : {&empty.x, &empty.y, &empty.z, &empty.nx, &empty.ny,
+                                          &empty.nz, &empty.area, &empty.r, &empty.g, &empty.b}) {
+                    a->setZero();
+                }
+                packs.push_back(empty);
+                inPack = 0;
+            }
+            PartPack& pack = packs.back();
+            const Vec3 offset = part.centroid - src.centroid;
+            pack.x[inPack] = float(offset.x()), pack.y[inPack] = float(offset.y());
+            pack.z[inPack] = float(offset.z());
+            pack.nx[inPack] = float(part.normal.x()), pack.ny[inPack] = float(part.normal.y());
+            pack.nz[inPack] = float(part.normal.z());
+            pack.area[inPack] = float(part.area);
+            pack.r[inPack] = float(d[0]), pack.g[inPack] = float(d[1]),
+            pack.b[inPack] = float(d[2]);
+            ++inPack;
             m.partRadius = std::max(m.partRadius, std::sqrt(part.area / M_PI));
             m.area += part.area;
             m.first += part.area * d;
@@ -1292,7 +1313,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
             }
         };
         for (int c = src.firstChild; c < src.firstChild + 4; ++c) add(add, c, 1);
-        m.endPart = static_cast<int>(parts.size());
+        m.endPack = static_cast<int>(packs.size());
         moments.push_back(m);
     }
     arena.execute([&] {
@@ -1342,14 +1363,22 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
                         }
                         return leafF() * mean;
                     }
-                    Rgb t = Rgb::Zero();
-                    double wsum = 0;
-                    for (int p = m.firstPart; p < m.endPart; ++p) {
-                        const double w =
-                            kernelWeight(leaf, parts[p].centroid, parts[p].normal, parts[p].area);
-                        t += w * parts[p].change;
-                        wsum += w;
+                    // kernelWeight for each part, four at a time.
+                    const Eigen::Array4f dx(float(d.x())), dy(float(d.y())), dz(float(d.z()));
+                    const Eigen::Array4f lx(float(leaf.normal.x())), ly(float(leaf.normal.y())),
+                        lz(float(leaf.normal.z()));
+                    Eigen::Array4f tr = Eigen::Array4f::Zero(), tg = tr, tb = tr, ws = tr;
+                    for (int p = m.firstPack; p < m.endPack; ++p) {
+                        const PartPack& q = packs[p];
+                        const Eigen::Array4f x = dx + q.x, y = dy + q.y, z = dz + q.z;
+                        const Eigen::Array4f r2 = x * x + y * y + z * z;
+                        const Eigen::Array4f w = (x * lx + y * ly + z * lz).max(0.0f) *
+                                                 (-(x * q.nx + y * q.ny + z * q.nz)).max(0.0f) *
+                                                 q.area / (r2 * r2);
+                        tr += w * q.r, tg += w * q.g, tb += w * q.b, ws += w;
                     }
+                    const Rgb t(tr.sum(), tg.sum(), tb.sum());
+                    const double wsum = ws.sum();
                     // Parts small enough for their point kernels (as
                     // leafFormFactor judges a source), seen from a leaf small
                     // for the distance, the source above its horizon: the
