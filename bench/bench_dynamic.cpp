@@ -870,6 +870,54 @@ int run(const Options& opt) {
         }
     }
 
+    // Many lights, one after another: what each update costs as lights pile up, with the
+    // transport correction by parts (each update re-evaluates its own faces' part) and whole
+    // (every face lit since the solve), and how far apart the two end.
+    {
+        std::vector<LightSpec> lights;
+        for (const char* name : {"floor", "back_wall", "right_wall", "ceiling"}) {
+            const int first = faceOfMesh(base, info, name);
+            const std::vector<Vec3> corners = facePolygon(base, first);
+            const Vec3 c = polygonCentroid(corners);
+            // Two quads a face: a quarter of the face's size, either side of its centre.
+            for (const double side : {-0.22, 0.22}) {
+                LightSpec l;
+                l.name = std::string(name) + (side < 0 ? " a" : " b");
+                l.face = first;
+                const Vec3 shift = side * (corners[1] - corners[0]);
+                for (const Vec3& p : corners) l.polygon.push_back(c + shift + 0.25 * (p - c));
+                l.emission = kLight;
+                lights.push_back(l);
+            }
+        }
+        std::printf(
+            "\n== many lights: %zu quads (a quarter of the face's size, two a face on the "
+            "floor, the back and right walls and a ceiling quad) added one by one\n",
+            lights.size());
+        std::printf("%-14s %-6s %12s %12s %8s\n", "light", "method", "by parts s", "whole s",
+                    "ratio");
+        for (const Method& m : {ar, fe}) {
+            Solver parts(plain.scene, settings), whole(plain.scene, settings);
+            whole.setCorrectionByParts(false);
+            parts.solve();
+            whole.solve();
+            double sumParts = 0, sumWhole = 0;
+            for (const LightSpec& l : lights) {
+                addLight(parts, l, m.method);
+                addLight(whole, l, m.method);
+                const double a = parts.stats().lastUpdateSeconds;
+                const double b = whole.stats().lastUpdateSeconds;
+                sumParts += a, sumWhole += b;
+                std::printf("%-14s %-6s %12.4f %12.4f %7.2fx\n", l.name.c_str(), m.label.c_str(), a,
+                            b, b / a);
+            }
+            const Snapshot sa = snapshot(parts, {all}), sb = snapshot(whole, {all});
+            std::printf("%-14s %-6s %12.4f %12.4f %7.2fx  rel L2 all, by parts vs whole: %s\n",
+                        "all", m.label.c_str(), sumParts, sumWhole, sumWhole / sumParts,
+                        fmtError(relativeL2(all, sa[0], sb[0])).c_str());
+        }
+    }
+
     // Step 1 on the pre-split box.
     if (!opt.quick) {
         const std::vector<bool> select = planarQuadFaces(base);
