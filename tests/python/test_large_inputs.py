@@ -397,7 +397,13 @@ CLUSTERED_LOSS = (
     "delivers all its power (1.004 of it, all-pairs 1.000); each box that stands on or cuts "
     "through a surface still costs the clustered solve about 1% (one box on the floor: 0.989 "
     "against 0.999). Not the correction's closure cap or clamp, nor the cluster sources' "
-    "visibility samples (2026-12-20)")
+    "visibility samples (2026-12-20). A brute-force gather at the ceiling's leaves (2026-12-21) "
+    "puts the clustered transfer there 8% low (all-pairs 1.6%), the floor 6% high: the ceiling "
+    "gets its light through cluster-to-cluster links, which bring 0.80 of the exact, their "
+    "form factors right (1.04) but the source's mean radiosity 14% below the kernel-weighted "
+    "mean of its leaves (dark parts that face away or are hidden count in the mean) and the "
+    "visibility 0.87 against 0.94 (the hidden parts' blocked rays): an oriented, radiance-"
+    "weighted cluster source model is what is missing")
 
 
 @pytest.mark.parametrize("clustering", [False, True])
