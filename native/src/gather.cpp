@@ -123,10 +123,10 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena, bool gaussSeidel) {
     // The sources' radiosities side by side, in float: the links read them
     // in no particular order, and whole elements (or doubles) would crowd
     // them out of cache. Padded to four floats: a link is one aligned load
-    // and one multiply-add, its sum in float (a receiver's few hundred
-    // links at most lose ~1e-6 of it, against the sweeps' tolerance of
-    // 1e-4). An FE update of the Cornell box 8% faster than with the sums
-    // in double (3% with the padding alone).
+    // and one multiply-add, its sum in float (over N links off by about
+    // sqrt(N) x 6e-8 of it, 6e-6 at 10,000 links, against the sweeps'
+    // tolerance of 1e-4). An FE update of the Cornell box 8% faster than
+    // with the sums in double (3% with the padding alone).
     // b[e] is element e's, b[~c] = b[-1 - c] cluster c's.
     using Rgb4f = Eigen::Array4f;
     thread_local std::vector<Rgb4f, Eigen::aligned_allocator<Rgb4f>> radiosity;
