@@ -399,11 +399,12 @@ CLUSTERED_LOSS = (
     "against 0.999). Not the correction's closure cap or clamp, nor the cluster sources' "
     "visibility samples (2026-12-20). A brute-force gather at the ceiling's leaves (2026-12-21) "
     "puts the clustered transfer there 8% low (all-pairs 1.6%), the floor 6% high: the ceiling "
-    "gets its light through cluster-to-cluster links, which bring 0.80 of the exact, their "
-    "form factors right (1.04) but the source's mean radiosity 14% below the kernel-weighted "
-    "mean of its leaves (dark parts that face away or are hidden count in the mean) and the "
-    "visibility 0.87 against 0.94 (the hidden parts' blocked rays): an oriented, radiance-"
-    "weighted cluster source model is what is missing")
+    "gets its light through cluster-to-cluster links, whose visibility is 0.87 against 0.94 "
+    "for the kernel- and radiance-weighted exact (the hidden parts' blocked rays count, and "
+    "their dark radiosity too). Their mean radiosity is 14% below the exact weighting as well, "
+    "but the leaf correction's cluster evaluation already makes up for that: a cluster source "
+    "oriented by six axis facings, in the sweeps and the correction, gave 0.9615 (8 x 8: "
+    "0.9758, worse)")
 
 
 @pytest.mark.parametrize("clustering", [False, True])
