@@ -1157,8 +1157,13 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
     auto change = [&](int e) -> const Rgb& { return delta[e]; };
     enum : std::uint8_t { kNoChange = 0, kUniformChange = 1, kVaryingChange = 2 };
     std::vector<std::uint8_t> kind(n, kNoChange);
+    // Per element, whether its face is one of the update's (what a leaf
+    // that is not whole takes), set as the faces are classified.
+    std::vector<std::uint8_t> updateFace(n, 0);
+    std::uint8_t classifying = 0;  // the face being classified is the update's
     auto classify = [&](auto& self, int e) -> void {
         const Element& el = st.elements[e];
+        updateFace[e] = classifying;
         if (el.leaf()) {
             delta[e] =
                 (el.emission - (from ? (*from)[e] : st.baseEmission[atBase(e)])).cast<double>();
@@ -1181,6 +1186,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
     for (int f = 0; f < st.scene.numFaces(); ++f) {
         // The faces the pass reads: the update's, unless a leaf is whole.
         if (!st.emissionChangedFaces[f] || (!anyWhole && !inUpdate(f))) continue;
+        classifying = inUpdate(f) ? 1 : 0;
         for (int r = st.faceFirstRoot[f]; r < st.faceFirstRoot[f] + st.faceNumRoots[f]; ++r) {
             classify(classify, r);
         }
@@ -1325,7 +1331,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
                 // update's.
                 const bool whole = wholeLeaf(li);
                 auto take = [&](int source) {
-                    return nodeActive(source) && (whole || inUpdate(st.elements[source].face));
+                    return nodeActive(source) && (whole || updateFace[source] != 0);
                 };
                 Rgb hierarchical = Rgb::Zero(), exact = Rgb::Zero();
                 const double leafRadius = nodeRadius(st, li);
