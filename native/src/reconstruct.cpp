@@ -317,7 +317,7 @@ Reconstruction::Boundary Reconstruction::buildBoundary(int li, bool values) cons
     return b;
 }
 
-void Reconstruction::computeValues(int li, Boundary& b) const {
+void Reconstruction::computeValues(int li, Boundary& b, const Rgb* irr) const {
     const Element& leaf = st_.elements[li];
     const int m = static_cast<int>(b.position.size());
     b.value.resize(m);
@@ -326,7 +326,7 @@ void Reconstruction::computeValues(int li, Boundary& b) const {
     for (int v = 0; v < m; ++v) {
         Rgb sum = Rgb::Zero();
         for (int i = b.first[v]; i < b.first[v + 1]; ++i)
-            sum += st_.elements[b.leaves[i]].irradiance;
+            sum += irr ? irr[b.leaves[i]] : st_.elements[b.leaves[i]].irradiance;
         const int count = b.first[v + 1] - b.first[v];
         b.value[v] = count > 0 ? Rgb(sum / count) : leaf.irradiance;
         if (b.isCorner[v]) {
@@ -339,12 +339,23 @@ void Reconstruction::computeValues(int li, Boundary& b) const {
 
 void Reconstruction::refreshValues(tbb::task_arena& arena) {
     const int n = static_cast<int>(boundaryOf_.size());
+    // The leaves' irradiance side by side first: each is read by every
+    // boundary around it, and whole elements would crowd the cache.
+    thread_local std::vector<Rgb> irradiance;
+    std::vector<Rgb>& irr = irradiance;
+    irr.resize(st_.elements.size());
     arena.execute([&] {
+        tbb::parallel_for(tbb::blocked_range<int>(0, static_cast<int>(irr.size()), 1024),
+                          [&](const tbb::blocked_range<int>& r) {
+                              for (int e = r.begin(); e < r.end(); ++e) {
+                                  irr[e] = st_.elements[e].irradiance;
+                              }
+                          });
         tbb::parallel_for(tbb::blocked_range<int>(0, n, 256),
                           [&](const tbb::blocked_range<int>& r) {
                               for (int e = r.begin(); e < r.end(); ++e) {
                                   if (boundaryOf_[e] >= 0)
-                                      computeValues(e, boundaries_[boundaryOf_[e]]);
+                                      computeValues(e, boundaries_[boundaryOf_[e]], irr.data());
                               }
                           });
     });

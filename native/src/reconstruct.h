@@ -90,7 +90,9 @@ class Reconstruction {
         std::vector<int> leaves;
         std::vector<std::uint8_t> isCorner;  // vertex is one of the leaf's own corners
     };
-    void computeValues(int leaf, Boundary& b) const;
+    // irr: the leaves' irradiance side by side (refreshValues), or null to
+    // read it from the elements.
+    void computeValues(int leaf, Boundary& b, const Rgb* irr = nullptr) const;
     void addCorners(int leaf);
     void removeCorners(int leaf);
     void removeCornerAt(int leaf, const Vec3& p);
