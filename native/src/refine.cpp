@@ -1105,10 +1105,12 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
                (adding && (e >= update->firstNew ||
                            (e < static_cast<int>(update->whole.size()) && update->whole[e] != 0)));
     };
-    bool anyWhole = !partial;
-    for (int e = 0; adding && !anyWhole && e < n; ++e) {
-        anyWhole = st.elements[e].leaf() && wholeLeaf(e);
-    }
+    // Some leaf is evaluated whole: new elements (their leaves), or leaves
+    // again after a fold (or their new children).
+    const bool anyWhole =
+        !partial ||
+        (adding && (update->firstNew < n || std::find(update->whole.begin(), update->whole.end(),
+                                                      1) != update->whole.end()));
     // The element, or its nearest ancestor, as it was at the normalization
     // (an element added since lies inside one that was a leaf then).
     auto atBase = [&](int e) {

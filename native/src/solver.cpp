@@ -404,17 +404,52 @@ std::vector<LightInfo> Solver::lights() const {
     return out;
 }
 
-// Whether an update on the faces flagged in `faces` leaves every face at its
-// base emission: no light left on them, no other face changed since the
-// normalization.
 namespace {
-bool lastLightsGone(const SolverState& st, const std::vector<LightRecord>& lights,
-                    const std::vector<std::uint8_t>& faces) {
-    for (const LightRecord& l : lights) {
-        if (faces[l.face]) return false;
+// The transport correction by parts for one light update (TransportUpdate):
+// the light of the links from the update's faces' sources out before the
+// update changes anything, back in once it is done (incrementalSolve); the
+// other faces' part stays. Returns false where the update may change other
+// faces' links or elements, and the correction is evaluated whole: clusters
+// (a cluster link carries all its faces' light), receiver splits, a fold of
+// elements on other faces (foldFrom: the first element the folds remove, or
+// -1). An update that changes no link, element or reach (FE; AR without
+// refinement or fold, every face at AR's fine reach) takes one pass, for its
+// own change of emission from `emissionBefore` (the correction is linear in
+// it). The - pass is skipped when the faces had no change yet, or when no
+// face will be off its base emission after the update.
+bool beginCorrectionByParts(SolverState& st, tbb::task_arena& arena, const std::vector<int>& faces,
+                            const std::vector<LightRecord>& lights, UpdateMethod method,
+                            bool refines, bool receiverSplits, int foldFrom,
+                            TransportUpdate& correction,
+                            std::vector<Eigen::Array3f>& emissionBefore) {
+    if (!st.clusters.empty() || (refines && receiverSplits)) return false;
+    correction.faces.assign(st.scene.numFaces(), 0);
+    for (int f : faces) correction.faces[f] = 1;
+    for (int e = foldFrom; foldFrom >= 0 && e < static_cast<int>(st.elements.size()); ++e) {
+        if (!correction.faces[st.elements[e].face]) return false;
     }
-    for (size_t f = 0; f < faces.size(); ++f) {
-        if (!faces[f] && st.emissionChangedFaces[f]) return false;
+    bool oldPart = false, sameReach = true;
+    for (int f : faces) {
+        oldPart = oldPart || st.emissionChangedFaces[f] != 0;
+        sameReach = sameReach && st.emissionChangedFaces[f] != kChangedCoarse;
+    }
+    if (!refines && foldFrom < 0 && (method == UpdateMethod::kFE || sameReach)) {
+        emissionBefore.resize(st.elements.size());
+        for (size_t e = 0; e < st.elements.size(); ++e) emissionBefore[e] = st.elements[e].emission;
+        correction.from = &emissionBefore;
+        return true;
+    }
+    // After the update no face off its base: the + pass clears it all.
+    bool lastLightsGone = true;
+    for (const LightRecord& l : lights)
+        lastLightsGone = lastLightsGone && !correction.faces[l.face];
+    for (size_t f = 0; lastLightsGone && f < correction.faces.size(); ++f) {
+        lastLightsGone = correction.faces[f] || !st.emissionChangedFaces[f];
+    }
+    if (oldPart && !lastLightsGone) {
+        correction.sign = -1;
+        correctTransportForEmission(st, arena, &correction);
+        correction.sign = 1;
     }
     return true;
 }
@@ -450,45 +485,14 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
             while (keep > 0 && !impl_->hasAnyLight(journals[keep - 1].lights)) --keep;
         }
         const bool ar = method == UpdateMethod::kAR && !refined.empty();
-        // The transport correction by parts (TransportUpdate): the light of
-        // the faces' links out now, in once the update is done; the other
-        // faces' part stays. Evaluated whole instead where the update may
-        // change other faces' links or elements: clusters (a cluster link
-        // carries all its faces' light), receiver splits, a fold of elements
-        // on other faces.
         TransportUpdate correction;
-        correction.faces.assign(st.scene.numFaces(), 0);
-        for (int f : faces) correction.faces[f] = 1;
-        bool byParts =
-            impl_->correctionByParts && st.clusters.empty() && !(ar && impl_->refineReceivers);
-        if (keep < journals.size()) {
-            for (size_t e = journals[keep].elementsBefore; byParts && e < st.elements.size(); ++e) {
-                byParts = correction.faces[st.elements[e].face] != 0;
-            }
-        }
-        // An update that changes no link, element or reach needs one pass
-        // (the correction is linear in the change of emission); the others
-        // two, the first before anything changes (none when the faces had
-        // no change yet).
-        // (AR's reach is the fine one: the same unless a face had FE's.)
-        bool oldPart = false, sameReach = true;
-        for (int f : faces) {
-            oldPart = oldPart || st.emissionChangedFaces[f] != 0;
-            sameReach = sameReach && st.emissionChangedFaces[f] != kChangedCoarse;
-        }
-        const bool samePart = method == UpdateMethod::kFE || sameReach;
         std::vector<Eigen::Array3f> emissionBefore;
-        if (byParts && !ar && keep == journals.size() && samePart) {
-            emissionBefore.resize(st.elements.size());
-            for (size_t e = 0; e < st.elements.size(); ++e) {
-                emissionBefore[e] = st.elements[e].emission;
-            }
-            correction.from = &emissionBefore;
-        } else if (byParts && oldPart && !lastLightsGone(st, impl_->lights, correction.faces)) {
-            correction.sign = -1;
-            correctTransportForEmission(st, arena, &correction);
-            correction.sign = 1;
-        }
+        const bool byParts =
+            impl_->correctionByParts &&
+            beginCorrectionByParts(st, arena, faces, impl_->lights, method, ar,
+                                   impl_->refineReceivers,
+                                   keep < journals.size() ? journals[keep].elementsBefore : -1,
+                                   correction, emissionBefore);
         bool folded = false;
         while (journals.size() > keep) {
             for (int e : foldJournal(st, journals.back(), impl_->lights)) {
