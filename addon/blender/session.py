@@ -158,8 +158,9 @@ class Session:
             exported = export_scene(context)
         if exported.content_hash() != self.result.content_hash:
             self.maybe_stale = True
-            raise SessionError("geometry or materials changed since the solve: "
-                               "run HiRad Solve")
+            changes = scene_data.describe_changes(self.result.exported, exported)
+            raise SessionError(f"geometry or materials changed since the solve"
+                               f"{f' ({changes})' if changes else ''}: run HiRad Solve")
         self.maybe_stale = False
         return self.result
 

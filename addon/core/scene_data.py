@@ -108,6 +108,56 @@ class ExportedScene:
             digest.update(np.ascontiguousarray(array).tobytes())
         return digest.hexdigest()
 
+    def chunk_arrays(self, chunk: int):
+        """(vertices, face_sizes, local face_indices, reflectance, emission) of one chunk."""
+        f0, f1 = int(self.chunk_faces[chunk]), int(self.chunk_faces[chunk + 1])
+        v0, v1 = int(self.chunk_vertices[chunk]), int(self.chunk_vertices[chunk + 1])
+        offsets = self.corner_offsets
+        return (self.vertices[v0:v1], self.face_sizes[f0:f1],
+                self.face_indices[offsets[f0]:offsets[f1]] - v0, self.reflectance[f0:f1],
+                self.emission[f0:f1])
+
+
+def describe_changes(old: ExportedScene, new: ExportedScene, limit: int = 3) -> str:
+    """What differs between two exports of a scene, for the user: e.g. "'Cube' moved or
+    edited, 'Area' light changed, 'Chair.001' added"; '' when the hashed arrays are equal.
+
+    Chunks are matched by (kind, name, n-th of that name), so the instances of one object
+    pair up in order.
+    """
+
+    def keyed(exported):
+        seen = {}
+        keys = {}
+        for chunk, source in enumerate(exported.sources):
+            base = (source.kind, source.name)
+            keys[base + (seen.get(base, 0),)] = chunk
+            seen[base] = seen.get(base, 0) + 1
+        return keys
+
+    def label(key):
+        return f"'{key[1]}'" + (" light" if key[0] == "AREA_LIGHT" else "")
+
+    before, after = keyed(old), keyed(new)
+    changes = []
+    for key, chunk in after.items():
+        if key not in before:
+            changes.append(f"{label(key)} added")
+            continue
+        a, b = old.chunk_arrays(before[key]), new.chunk_arrays(chunk)
+        same = [x.shape == y.shape and np.array_equal(x, y) for x, y in zip(a, b)]
+        if not all(same[:3]):
+            changes.append(f"{label(key)} moved or edited")
+        elif not all(same[3:]):
+            changes.append(f"{label(key)} " + ("changed" if key[0] == "AREA_LIGHT"
+                                               else "material changed"))
+    changes += [f"{label(key)} removed" for key in before if key not in after]
+    if not changes and old.content_hash() != new.content_hash():
+        changes.append("the order of the objects changed")
+    if len(changes) > limit:
+        changes = changes[:limit] + [f"{len(changes) - limit} more"]
+    return ", ".join(changes)
+
 
 class SceneBuilder:
     """Collects chunks (one per object, instance or light), then concatenates them."""
@@ -295,8 +345,22 @@ def area_light_polygon(shape: str, size_x: float, size_y: float,
     # Area of the regular n-gon inscribed in the unit circle: n/2 sin(2 pi / n).
     scale = math.sqrt(math.pi / (0.5 * segments * math.sin(2.0 * math.pi / segments)))
     angle = -2.0 * math.pi * np.arange(segments) / segments  # clockwise about +Z
-    return np.stack([0.5 * size_x * scale * np.cos(angle), 0.5 * size_y * scale * np.sin(angle),
+    cos, sin = cos_sin(angle)
+    return np.stack([0.5 * size_x * scale * cos, 0.5 * size_y * scale * sin,
                      np.zeros(segments)], axis=1)
+
+
+def cos_sin(angles) -> tuple:
+    """(cos, sin) of each angle, bit-reproducible: libm's math.cos / math.sin one by one.
+
+    numpy's SIMD sin and cos (numpy 1.24 on AVX-512) give results that depend on where the
+    arrays lie in memory: inside Blender, whose allocator places them differently from call
+    to call, a DISK light's 32-gon came out one ulp apart in 3% of exports (cos) and 85%
+    (sin), and the content hash then called an unchanged scene changed since the solve.
+    """
+    values = np.asarray(angles, np.float64).ravel()
+    return (np.array([math.cos(a) for a in values]).reshape(np.shape(angles)),
+            np.array([math.sin(a) for a in values]).reshape(np.shape(angles)))
 
 
 def area_light_area(shape: str, size_x: float, size_y: float, matrix: np.ndarray) -> float:

@@ -242,7 +242,8 @@ def sun_directions(sun: SunLight, supersample: int) -> np.ndarray:
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(s, e1)
     radius = math.tan(0.5 * sun.angle)
-    d = s[None, :] + radius * r[:, None] * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2)
+    cos, sin = scene_data.cos_sin(phi)  # reproducible (numpy's SIMD sin / cos are not)
+    d = s[None, :] + radius * r[:, None] * (cos[:, None] * e1 + sin[:, None] * e2)
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 

@@ -244,3 +244,21 @@ def test_content_hash_follows_geometry_and_materials():
     plane.location.z += 0.1
     bpy.context.view_layer.update()
     assert export().content_hash() != second
+
+
+def test_export_is_bit_reproducible():
+    """The same scene exports to the same bits every time, wherever its arrays land in
+    memory: numpy's SIMD sin / cos made a DISK light's 32-gon differ by one ulp in ~4% of
+    exports inside Blender (a freshly solved scene then read as changed since the solve)."""
+    scenes.grid_plane("Plane", size=2.0, cuts=8, material=scenes.diffuse_material("G", (.5,) * 3))
+    scenes.area_light(shape="DISK", size=0.6, size_y=0.6, energy=20.0, location=(0.2, -0.1, 1))
+    scenes.area_light(shape="ELLIPSE", size=0.4, size_y=0.9, energy=5.0, location=(0, 0, 2),
+                      rotation=(0.3, 0.0, 0.5))
+    first = export()
+    rng = np.random.default_rng(7)
+    kept = []  # arrays of random sizes kept alive, so later exports land elsewhere
+    for _ in range(200):
+        kept.append(np.empty(int(rng.integers(1, 64))))
+        again = export()
+        assert scene_data.describe_changes(first, again) == ""
+        assert again.content_hash() == first.content_hash()

@@ -179,7 +179,8 @@ def test_geometry_change_cancels_with_the_stale_message():
     before = SESSION.result.solver.face_radiosity().copy()
     room.data.vertices[0].co.z += 0.1
     room.data.update()
-    with pytest.raises(RuntimeError, match="geometry or materials changed.*run HiRad Solve"):
+    stale = r"geometry or materials changed since the solve \('Room' moved or edited\)"
+    with pytest.raises(RuntimeError, match=stale + ": run HiRad Solve"):
         bpy.ops.hirad.update_lights(method="FE")
     assert len(SESSION.result.solver.lights()) == len(lights)
     np.testing.assert_array_equal(SESSION.result.solver.face_radiosity(), before)

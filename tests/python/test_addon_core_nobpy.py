@@ -231,3 +231,26 @@ def test_content_hash():
     assert first.content_hash() == box_builder().build().content_hash()
     assert first.content_hash() != box_builder(rho=0.4).build().content_hash()
     assert first.content_hash() != box_builder(size=(2, 3, 4.5)).build().content_hash()
+
+
+def test_describe_changes_names_what_changed():
+    def scene(rho=0.5, size=(2.0, 3.0, 4.0), light=1.0, tri=True):
+        builder = box_builder(rho=rho, size=size)
+        if tri:
+            builder.add_chunk(FaceSource("Tri", "MESH", np.eye(4)),
+                              [[0, 0, 1], [1, 0, 1], [0, 1, 1]], [3], [0, 1, 2],
+                              [[0.5, 0.5, 0.5]], [[0, 0, 0]], [0], [0, 1, 2])
+        builder.add_chunk(FaceSource("Area", "AREA_LIGHT", np.eye(4)),
+                          [[0, 0, 2], [1, 0, 2], [1, 1, 2]], [3], [0, 1, 2], [[0, 0, 0]],
+                          [[light] * 3], [-1], [-1, -1, -1])
+        return builder.build()
+
+    base = scene()
+    assert scene_data.describe_changes(base, scene()) == ""
+    assert scene_data.describe_changes(base, scene(rho=0.4)) == "'Box' material changed"
+    assert scene_data.describe_changes(base, scene(size=(2, 3, 5))) == "'Box' moved or edited"
+    assert scene_data.describe_changes(base, scene(light=2.0)) == "'Area' light changed"
+    assert scene_data.describe_changes(base, scene(tri=False)) == "'Tri' removed"
+    assert scene_data.describe_changes(scene(tri=False), base) == "'Tri' added"
+    both = scene_data.describe_changes(base, scene(rho=0.4, light=2.0, tri=False), limit=2)
+    assert both == "'Box' material changed, 'Area' light changed, 1 more"
