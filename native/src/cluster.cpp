@@ -325,6 +325,82 @@ bool makeClusterLink(const SolverState& s, int receiver, int source, Link& out, 
     return true;
 }
 
+double leafSourceVisibility(const SolverState& s, const Element& leaf, int source,
+                            const std::vector<double>& rootLight, int samples, SplitMix64& rng,
+                            RayCounter& rays) {
+    constexpr int kMax = 256;
+    samples = std::min(samples, kMax);
+    double total = 0;
+    const double* first = nullptr;
+    if (isCluster(source)) {
+        const Cluster& c = s.clusters[~source];
+        first = rootLight.data() + c.firstRoot;
+        total = first[c.numRoots] - first[0];
+        if (!(total > 0)) return -1;
+    }
+    double a[kMax], b[kMax];
+    nRooks(rng, samples, a, b);
+    Vec3 origins[kMax], targets[kMax];
+    double weight[kMax];
+    std::uint8_t open[kMax];
+    const Vec3 origin = leaf.centroid + s.rayOffset * leaf.normal;
+    int valid = 0;
+    for (int i = 0; i < samples; ++i) {
+        // u in [0, 1): which part of the source's light the sample stands
+        // for, spent level by level (the root, then down its quadtree).
+        double u = (i + rng.uniform()) / samples;
+        int e = source;
+        if (first) {
+            const Cluster& c = s.clusters[~source];
+            const double target = first[0] + u * total;
+            const double* it = std::upper_bound(first + 1, first + c.numRoots, target);
+            const int k = static_cast<int>(it - (first + 1));
+            e = s.clusterRoots[c.firstRoot + k];
+            const double width = first[k + 1] - first[k];
+            u = width > 0 ? std::clamp((target - first[k]) / width, 0.0, 1.0) : 0.5;
+        }
+        // Down to a leaf, each child in proportion to its light (its area
+        // where none has any): the dark parts of a patch that another
+        // surface cuts through draw no rays.
+        while (!s.elements[e].leaf()) {
+            const Element& el = s.elements[e];
+            double w[4], sum = 0;
+            for (int k = 0; k < 4; ++k) {
+                const Element& kid = s.elements[el.firstChild + k];
+                w[k] = kid.area * kid.radiosity.sum();
+                sum += w[k];
+            }
+            if (!(sum > 0)) {
+                for (int k = 0; k < 4; ++k) w[k] = s.elements[el.firstChild + k].area;
+                sum = el.area;
+            }
+            int k = 0;
+            double at = u * sum;
+            while (k < 3 && at >= w[k]) at -= w[k++];
+            u = w[k] > 0 ? std::clamp(at / w[k], 0.0, 1.0) : 0.5;
+            e = el.firstChild + k;
+        }
+        const Element& part = s.elements[e];
+        const Vec3 y = elementPoint(part, a[i], b[i]);
+        const Vec3& ny = part.normal;
+        const Vec3 d = y - leaf.centroid;
+        const double r2 = d.squaredNorm();
+        const double w = std::max(0.0, d.dot(leaf.normal)) * std::max(0.0, -d.dot(ny)) / (r2 * r2);
+        if (!(w > 0)) continue;
+        origins[valid] = origin;
+        targets[valid] = y + s.rayOffset * ny;
+        weight[valid++] = w;
+    }
+    if (valid == 0) return -1;
+    castShadowRays(*s.visibility, origins, targets, valid, open, rays);
+    double seen = 0, all = 0;
+    for (int i = 0; i < valid; ++i) {
+        all += weight[i];
+        seen += open[i] * weight[i];
+    }
+    return seen / all;
+}
+
 void pullClusters(SolverState& s) {
     for (int c = static_cast<int>(s.clusters.size()) - 1; c >= 0; --c) {
         Cluster& cl = s.clusters[c];

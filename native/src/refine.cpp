@@ -859,6 +859,11 @@ double leafFormFactor(const Element& leaf, double leafRadius, const Element& e, 
     return cosR * cosS * e.area / (M_PI * d2 * d2);
 }
 
+// The largest channel of a light: of its colour, without the form factor
+// that a four-channel light carries beside it (see clusterLightAt).
+inline double lightMax(const Rgb& light) { return light.abs().maxCoeff(); }
+inline double lightMax(const Eigen::Array4d& light) { return light.head<3>().abs().maxCoeff(); }
+
 // The light (per unit radiosity times radiosity: irradiance in radiance
 // units) that node `node` sends to the leaf's centroid, facing along the
 // leaf's normal, visibility left out, for the node values value(node)
@@ -866,10 +871,14 @@ double leafFormFactor(const Element& leaf, double leafRadius, const Element& e, 
 // children's). A cluster far enough away sends from its centroid by its
 // projected area; a nearer one sums its children's, but for those that
 // active(node) says send nothing; a patch sends by its mean form factor over
-// the leaf.
+// the leaf. value() returns an Rgb, or an Eigen::Array4d whose fourth
+// channel is 1: then the fourth channel of the result is the node's form
+// factor at the leaf.
 template <class Value, class Active>
-Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius, double budget,
-                   int node, const Value& value, const Active& active) {
+auto clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius, double budget,
+                    int node, const Value& value, const Active& active)
+    -> std::decay_t<decltype(value(node))> {
+    using Light = std::decay_t<decltype(value(node))>;
     if (!isCluster(node)) {
         // From afar the kernel hardly varies over the leaf: its centre will
         // do; farther still, over the patch too: the point kernel.
@@ -887,21 +896,21 @@ Rgb clusterLightAt(const SolverState& st, const Element& leaf, double leafRadius
     if (ratio < 1) {
         const Vec3 w = d / dist;
         const double cosR = leaf.normal.dot(w);
-        const Rgb model =
-            cosR > 0 ? Rgb(projectedArea(st, node, -w) * cosR / (M_PI * dist * dist) * value(node))
-                     : Rgb(Rgb::Zero());
+        const Light model =
+            cosR > 0
+                ? Light(projectedArea(st, node, -w) * cosR / (M_PI * dist * dist) * value(node))
+                : Light(Light::Zero());
         if (ratio < far) return model;
         // Nearer, the model's error grows as ratio^2 (the kernel's curvature
         // across the cluster) plus its orientation error: good enough when
         // that is a small part of what the leaf receives, unless the
         // cluster reaches across the leaf's horizon.
         const bool straddles = std::abs(d.dot(leaf.normal)) < c.radius;
-        if (!straddles &&
-            model.abs().maxCoeff() * (ratio * ratio + c.orientationUncertainty) < budget) {
+        if (!straddles && lightMax(model) * (ratio * ratio + c.orientationUncertainty) < budget) {
             return model;
         }
     }
-    Rgb sum = Rgb::Zero();
+    Light sum = Light::Zero();
     for (int k = c.firstChild; k < c.firstChild + c.numChildren; ++k) {
         const int child = st.clusterChildren[k];
         if (active(child))
@@ -990,6 +999,13 @@ void leafChainLight(const SolverState& st, int li, const Value& value, const Tak
 
 constexpr double kMinTransportScale = 0.5, kMaxTransportScale = 2.0;
 
+// Shadow rays per leaf, per visibility ray of a link, for the leaf's own
+// visibility of its partly blocked cluster links (normalizeTransport).
+constexpr int kLeafVisibilityRays = 8;
+// A link's share of them under this many: too few to tell its visibility at
+// the leaf from its own (its estimate would be noise), it keeps its own.
+constexpr int kMinLeafVisibilityRays = 4;
+
 // A leaf's form factors may sum past 1 by this much (quadrature) before the
 // correction takes it for a surface counted twice.
 constexpr double kMaxClosure = 1.25;
@@ -1019,8 +1035,34 @@ constexpr int kCorrectionSourceDepth = 2;
 void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     const int n = static_cast<int>(st.elements.size());
     auto radiosity = [&](int node) -> const Rgb& { return nodeRadiosity(st, node); };
+    // The same with a fourth channel of 1: a cluster's light and form factor
+    // at a leaf in one evaluation.
+    auto radiosityAndOne = [&](int node) {
+        const Rgb& b = nodeRadiosity(st, node);
+        return Eigen::Array4d(b[0], b[1], b[2], 1.0);
+    };
     auto every = [](int) { return true; };
+    // The roots' light, A times radiosity (channel sum), as prefix sums over
+    // clusterRoots: where a leaf's shadow rays to a cluster source go.
+    std::vector<double> rootLight;
+    const int leafRays = kLeafVisibilityRays * st.settings.visibilityRays;
+    if (!st.clusters.empty() && leafRays > 0) {
+        rootLight.assign(st.clusterRoots.size() + 1, 0.0);
+        for (size_t k = 0; k < st.clusterRoots.size(); ++k) {
+            const Element& e = st.elements[st.clusterRoots[k]];
+            rootLight[k + 1] = rootLight[k] + e.area * e.radiosity.sum();
+        }
+    }
     chunkedFor(st, arena, n, 64, [&](const tbb::blocked_range<int>& range) {
+        RayCounter rays;
+        // The leaf's partly blocked cluster links, their light and form
+        // factor at the leaf, visibility left out.
+        struct Partial {
+            const Link* link;
+            Rgb light;
+            double formFactor;  // of the source at the leaf
+        };
+        std::vector<Partial> partial;
         for (int li = range.begin(); li < range.end(); ++li) {
             Element& leaf = st.elements[li];
             if (!leaf.leaf()) continue;
@@ -1042,21 +1084,64 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             // How far off a part of a cluster may be taken, per part: a
             // small fraction of what the leaf received last.
             const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
+            // What a cluster link brings at visibility v: its light, and
+            // its form factor at the leaf (the link's own, the
+            // projected-area model's, may be well above it). The form
+            // factor is the cluster's light at the leaf for a radiosity of
+            // 1 (the fourth channel), not light / B: a cluster whose bright
+            // parts face the leaf (a lit floor and box tops under a
+            // ceiling) has a mean B well below theirs, and light / B then
+            // counted up to 1.3 times the hemisphere, which the closure
+            // rule below took for a double count.
+            auto addCluster = [&](const Rgb& light, double formFactor, double v) {
+                exact += v * light;
+                closure += v * formFactor;
+            };
+            partial.clear();
             auto fromCluster = [&](const Link& l) {
-                const Rgb b = nodeRadiosity(st, l.source);
-                hierarchical += double(l.formFactor) * l.visibility * b;
-                const Rgb light =
-                    double(l.visibility) *
-                    clusterLightAt(st, leaf, leafRadius, budget, l.source, radiosity, every);
-                exact += light;
-                // Its form factor at the leaf, as the light says (the link's
-                // own, the projected-area model's, may be well above it).
-                int c = 0;
-                b.maxCoeff(&c);
-                closure += b[c] > 0 ? light[c] / b[c] : double(l.visibility) * l.formFactor;
+                hierarchical += double(l.formFactor) * l.visibility * nodeRadiosity(st, l.source);
+                const Eigen::Array4d light4 =
+                    clusterLightAt(st, leaf, leafRadius, budget, l.source, radiosityAndOne, every);
+                const Rgb light = light4.head<3>();
+                if (l.visibility > 0 && l.visibility < 1 && !rootLight.empty()) {
+                    partial.push_back({&l, light, light4[3]});
+                } else {
+                    addCluster(light, light4[3], l.visibility);
+                }
             };
             leafChainLight(st, li, radiosity, every, meanFormFactor, exactOf, every, fromCluster,
                            hierarchical, exact);
+            // A partly blocked cluster link's visibility is an average over
+            // all the patches of both nodes, the hidden ones too (a box
+            // top's patches and the box's bottom inside the floor alike):
+            // at the leaf, rays from its centre to the source's light say
+            // how much of it arrives. leafRays of them per leaf, shared
+            // among its partly blocked links by their light (stratified);
+            // a link whose share is under kMinLeafVisibilityRays keeps its
+            // own visibility and casts none. Measured (clustered, absorbed
+            // / emitted and face error against all-pairs, tests/python/
+            // test_large_inputs.py): the room with intersecting boxes of
+            // 1,824 faces 0.9597 and 6.0% before, 0.9837 and 2.1% with
+            // this and the cluster links' own form factors in the closure
+            // (below); with one but not the other 0.9711 and 0.9595.
+            double total = 0;
+            for (const Partial& p : partial) total += p.light.sum();
+            SplitMix64 rng = linkRng(st.settings.seed, 0xA0761D6478BD642Full, li, li);
+            const double step = total / leafRays;
+            double next = rng.uniform() * step, before = 0;
+            for (const Partial& p : partial) {
+                before += p.light.sum();
+                int samples = 0;
+                for (; next < before && samples < leafRays; next += step) ++samples;
+                double v = -1;
+                if (samples >= kMinLeafVisibilityRays) {
+                    SplitMix64 at =
+                        linkRng(st.settings.seed, 0xE7037ED1A0B428DBull, li, p.link->source);
+                    v = leafSourceVisibility(st, leaf, p.link->source, rootLight, samples, at,
+                                             rays);
+                }
+                addCluster(p.light, p.formFactor, v >= 0 ? v : double(p.link->visibility));
+            }
             // More than the whole hemisphere: a shadow the coarse links'
             // rays missed (an ancestor's link to a floor that a block right
             // under this leaf hides) counts a surface twice. Scale it back.
@@ -1066,6 +1151,8 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                 leaf.transportScale[c] = std::clamp(scale, kMinTransportScale, kMaxTransportScale);
             }
         }
+        st.rays += rays.count;
+        st.rayNanoseconds += rays.nanoseconds;
     });
     // The emission the incremental correction starts from.
     st.baseEmission.resize(n);

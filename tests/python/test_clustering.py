@@ -86,10 +86,11 @@ def test_clustered_open_box_balances_energy():
     np.testing.assert_allclose(absorbed + escaped, emitted, rtol=0.02)
 
 
-@pytest.mark.parametrize("k, bound", [(1, 0.005), (2, 0.01), (4, 0.01)])
+@pytest.mark.parametrize("k, bound", [(1, 0.005), (2, 0.005), (4, 0.005)])
 def test_clustered_matches_unclustered_cornell(tmp_path, k, bound):
     # Area-weighted relative L2 of the face radiosities, clustered against all-pairs, on the
-    # Cornell box split k x k (19, 76, 304 faces). Measured: 0.12%, 0.40%, 0.33%.
+    # Cornell box split k x k (19, 76, 304 faces). Measured: 0.12%, 0.08%, 0.13% (0.12%,
+    # 0.40%, 0.33% before the leaves' own visibility of partly blocked cluster links).
     scene = split_cornell(tmp_path, k)
     plain = builders.solve(scene, clustering=False, **SETTINGS)
     clustered = builders.solve(scene, clustering=True, **SETTINGS)
@@ -116,7 +117,8 @@ def split_box(tmp_path_factory):
     return scene, base, adds, naive
 
 
-# Measured on the 304-face box with both lights (15 lit faces): AR 1.3%, FE 1.9%. Before the
+# Measured on the 304-face box with both lights (15 lit faces): AR 1.3%, FE 2.0% (1.9% before
+# the base solve's leaves took their own visibility of partly blocked cluster links). Before the
 # updates corrected the transport for their change of emission on cluster links too: 1.7% and
 # 3.3% (and 0.8% and 1.6% with a full re-normalization after each update, at 25x FE's cost).
 # AR's refinement reaches the lit faces through the clusters above them.

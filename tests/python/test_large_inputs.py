@@ -12,9 +12,6 @@ its solve took 22-26 s on 2026-12-18 (compact links and elements, quiet).
 HIRAD_LARGE_FACES=1000000 runs the issue's million faces: 279 s quiet (541 s shared),
 2.4 GB peak; on 2026-12-18 solved in 139 s, 2.24 GB peak (elements 633 MB, links 437 MB).
 
-One solver problem is written down as a strict xfail, with clustering only: in the room
-with intersecting boxes at 1,824 faces, 5% of the power is lost (on the room's walls, not
-in the boxes).
 """
 import ctypes
 import os
@@ -121,7 +118,9 @@ def test_large_furnace():
     # [0.9528, 1.0475], cubes [0.9643, 1.0384], 0.99967, in 22-26 s); 1M [0.941, 1.041],
     # 1.0003, in 279 s (18M links; on 2026-12-18 walls [0.9399, 1.0404], cubes [0.9652,
     # 1.0388], 0.99847, in 139 s). A gridded unit cube alone, no cubes in it: 100k
-    # [0.988, 1.008], 1M [0.991, 1.006].
+    # [0.988, 1.008], 1M [0.991, 1.006]. With the leaves' own visibility of partly
+    # blocked cluster links (2026-12-21): 200k walls [0.9541, 1.0639], cubes [0.9733,
+    # 1.0462], 1.0040, in 28 s (their 8 rays a leaf at COARSE are noisy).
     t = time.perf_counter()
     scene, walls = furnace_room(LARGE_FACES)
     built = time.perf_counter() - t
@@ -391,22 +390,6 @@ def furnished():
     return get
 
 
-CLUSTERED_LOSS = (
-    "clustered, 1,824 faces: absorbed / emitted 0.960 (unclustered 0.989, with 28 times "
-    "the links; 0.948 before non-uniform source clusters split, refine.cpp). The lamp "
-    "delivers all its power (1.004 of it, all-pairs 1.000); each box that stands on or cuts "
-    "through a surface still costs the clustered solve about 1% (one box on the floor: 0.989 "
-    "against 0.999). Not the correction's closure cap or clamp, nor the cluster sources' "
-    "visibility samples (2026-12-20). A brute-force gather at the ceiling's leaves (2026-12-21) "
-    "puts the clustered transfer there 8% low (all-pairs 1.6%), the floor 6% high: the ceiling "
-    "gets its light through cluster-to-cluster links, whose visibility is 0.87 against 0.94 "
-    "for the kernel- and radiance-weighted exact (the hidden parts' blocked rays count, and "
-    "their dark radiosity too). Their mean radiosity is 14% below the exact weighting as well, "
-    "but the leaf correction's cluster evaluation already makes up for that: a cluster source "
-    "oriented by six axis facings, in the sweeps and the correction, gave 0.9615 (8 x 8: "
-    "0.9758, worse)")
-
-
 @pytest.mark.parametrize("clustering", [False, True])
 def test_lit_room_balances_energy(clustering):
     # The empty closed room: every watt the lamp emits is absorbed somewhere. Measured,
@@ -422,13 +405,15 @@ def test_lit_room_balances_energy(clustering):
     assert ratio == pytest.approx(1.0, abs=0.005)
 
 
-@pytest.mark.parametrize("n, clustering", [(8, False), (8, True), pytest.param(
-    16, True, marks=pytest.mark.xfail(strict=True, reason=CLUSTERED_LOSS))])
+@pytest.mark.parametrize("n, clustering", [(8, False), (8, True), (16, True)])
 def test_intersecting_boxes_balance_energy(furnished, n, clustering):
     # Nothing escapes the room and no lit face sees the back of another (only the hidden
     # ones do), so the absorbed power is the emitted power. Measured, absorbed / emitted:
-    # walls 8 x 8 (672 faces) unclustered 0.9874, clustered 0.9819; 16 x 16 (1,824 faces)
-    # unclustered 0.989 (16 s, not run), clustered 0.9597.
+    # walls 8 x 8 (672 faces) unclustered 0.9874, clustered 0.9917; 16 x 16 (1,824 faces)
+    # unclustered 0.989 (16 s, not run), clustered 0.9839. Clustered before the leaves'
+    # own visibility of partly blocked cluster links and the cluster links' form factors
+    # in the closure (refine.cpp, normalizeTransport): 0.9819 and 0.9597, the ceiling's
+    # light 8% under a brute-force gather at its leaves.
     if n == 8:
         scene, rho, e, hidden, solver = furnished("boxes", clustering)
     else:
@@ -442,13 +427,29 @@ def test_intersecting_boxes_balance_energy(furnished, n, clustering):
     assert ratio == pytest.approx(1.0, abs=0.025)
 
 
+def test_clustered_matches_all_pairs_among_intersecting_boxes(furnished):
+    # The faces' radiosity, clustered against all-pairs, area-weighted relative L2 over
+    # the faces that neither emit nor are hidden: measured 2.9% (672 faces; 2.1% at
+    # 1,824). 4.8% (6.0%) before a leaf's partly blocked cluster links took its own
+    # visibility of their light (refine.cpp, normalizeTransport): a link's rays average
+    # over the hidden parts of both its clusters too.
+    scene, rho, e, hidden, clustered = furnished("boxes", True)
+    plain = furnished("boxes", False)[-1]
+    keep = ~hidden & (e == 0)
+    err = face_error(clustered.face_radiosity()[keep], plain.face_radiosity()[keep],
+                     face_areas(plain, scene)[keep])
+    print(f"\nintersecting boxes, clustered against all-pairs: {err:.4f}")
+    assert err < 0.04
+
+
 @pytest.mark.parametrize("room, clustering", [
     ("boxes", False), ("chairs", False), ("boxes", True), ("chairs", True)])
 def test_hidden_faces_stay_dark(furnished, room, clustering):
     # A face inside another box, or lying on the floor facing it, sees only the backs of
     # faces: B = 0, but for light from elements that straddle the box's walls. Measured,
     # max hidden B / mean visible B of the furniture: boxes unclustered 0.0093, clustered
-    # 0.0122; chairs unclustered 0.0069, clustered 0.0107. Clustered, before:
+    # 0.0141 (0.0122 before the leaves' own visibility of partly blocked cluster links);
+    # chairs unclustered 0.0069, clustered 0.0108. Clustered, before:
     # - a receiving cluster's patches had to all face its way in one plane: chairs 2.52 (a
     #   leg's top inside the seat got the seat top's radiosity, the legs' bottoms the
     #   floor's);
