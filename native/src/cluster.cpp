@@ -326,8 +326,8 @@ bool makeClusterLink(const SolverState& s, int receiver, int source, Link& out, 
 }
 
 double leafSourceVisibility(const SolverState& s, const Element& leaf, int source,
-                            const std::vector<double>& rootLight, int samples, SplitMix64& rng,
-                            RayCounter& rays) {
+                            const std::vector<float>& light, const std::vector<double>& rootLight,
+                            int samples, SplitMix64& rng, RayCounter& rays) {
     constexpr int kMax = 256;
     samples = std::min(samples, kMax);
     double total = 0;
@@ -366,8 +366,7 @@ double leafSourceVisibility(const SolverState& s, const Element& leaf, int sourc
             const Element& el = s.elements[e];
             double w[4], sum = 0;
             for (int k = 0; k < 4; ++k) {
-                const Element& kid = s.elements[el.firstChild + k];
-                w[k] = kid.area * kid.radiosity.sum();
+                w[k] = light[el.firstChild + k];
                 sum += w[k];
             }
             if (!(sum > 0)) {

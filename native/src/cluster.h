@@ -74,16 +74,17 @@ double sphereVariation(double distance, double radii);
 // The visibility at a leaf's centre of the light that node `source` sends
 // it: the kernel-weighted fraction of `samples` shadow rays that arrive (the
 // kernel cos cos / r^2 at each ray's end). The ends are drawn in proportion
-// to the light they send: a cluster's root patch by rootLight (prefix sums
-// over clusterRoots, as clusterRootArea, of each root's area times its
-// radiosity), then down the patch's quadtree child by child by A B (by area
-// where all are dark), and uniformly on the leaf reached; an element source
-// from its own quadtree. So dark and hidden parts draw none, where the
-// link's own visibility averages over all of both nodes' patches alike.
-// -1 when the source sends nothing or no sample faces the leaf.
+// to the light they send, light[e] per element (its area times its
+// radiosity, or its change of emission, summed over channels): a cluster's
+// root patch by rootLight (prefix sums of the roots' light over
+// clusterRoots, as clusterRootArea), then down the patch's quadtree child by
+// child (by area where all are dark), and uniformly on the leaf reached; an
+// element source from its own quadtree. So dark and hidden parts draw none,
+// where the link's own visibility averages over all of both nodes' patches
+// alike. -1 when the source sends nothing or no sample faces the leaf.
 double leafSourceVisibility(const SolverState& s, const Element& leaf, int source,
-                            const std::vector<double>& rootLight, int samples, SplitMix64& rng,
-                            RayCounter& rays);
+                            const std::vector<float>& light, const std::vector<double>& rootLight,
+                            int samples, SplitMix64& rng, RayCounter& rays);
 
 // Radiosity of every cluster from its children's (area mean), children
 // first: after the patches' radiosities changed.

@@ -1005,6 +1005,74 @@ constexpr int kLeafVisibilityRays = 8;
 // A link's share of them under this many: too few to tell its visibility at
 // the leaf from its own (its estimate would be noise), it keeps its own.
 constexpr int kMinLeafVisibilityRays = 4;
+// The same in an AR update's correction, of the change's light. bench_scale,
+// clustered, AR against naive with them / without: room 1k 1.15% / 1.25%,
+// 10k 2.11% / 2.35%; Cornell 10k 1.33% / 1.38%. At 100k faces they took AR
+// from 0.44 to 0.74 s (room; 0.41 to 0.67 s Cornell; a busier machine).
+// Eight rays per link's ray gave the same errors at twice the cost.
+constexpr int kUpdateLeafVisibilityRays = 2;
+
+// A leaf's partly blocked cluster link: its light and form factor at the
+// leaf, visibility left out, and its visibility at the leaf.
+struct PartialLink {
+    const Link* link;
+    Rgb light;
+    double formFactor;
+    double visibility = 0;
+};
+
+// Where a leaf's shadow rays to a source go (leafSourceVisibility): per
+// element its light, area times |value(e)| summed over channels, and the
+// roots' as prefix sums over clusterRoots.
+struct LightSampling {
+    std::vector<float> element;
+    std::vector<double> roots;
+};
+
+template <class Value>
+LightSampling lightSampling(const SolverState& st, const Value& value) {
+    LightSampling ls;
+    const int n = static_cast<int>(st.elements.size());
+    ls.element.resize(n);
+    for (int e = 0; e < n; ++e) {
+        ls.element[e] = float(st.elements[e].area * value(e).abs().sum());
+    }
+    ls.roots.assign(st.clusterRoots.size() + 1, 0.0);
+    for (size_t k = 0; k < st.clusterRoots.size(); ++k) {
+        ls.roots[k + 1] = ls.roots[k] + ls.element[st.clusterRoots[k]];
+    }
+    return ls;
+}
+
+// A partly blocked cluster link's visibility is an average over all the
+// patches of both nodes, the hidden ones too (a box top's patches and the
+// box's bottom inside the floor alike): at the leaf, rays from its centre to
+// the source's light say how much of it arrives. leafRays of them, shared
+// among the leaf's partly blocked links by their light (stratified); a link
+// whose share is under kMinLeafVisibilityRays keeps its own visibility and
+// casts none. Sets each link's visibility.
+void partialVisibility(const SolverState& st, const Element& leaf, int li,
+                       std::vector<PartialLink>& partial, const LightSampling& ls, int leafRays,
+                       RayCounter& rays) {
+    if (partial.empty()) return;
+    double total = 0;
+    for (const PartialLink& p : partial) total += p.light.abs().sum();
+    SplitMix64 rng = linkRng(st.settings.seed, 0xA0761D6478BD642Full, li, li);
+    const double step = total / leafRays;
+    double next = rng.uniform() * step, before = 0;
+    for (PartialLink& p : partial) {
+        before += p.light.abs().sum();
+        int samples = 0;
+        for (; next < before && samples < leafRays; next += step) ++samples;
+        double v = -1;
+        if (samples >= kMinLeafVisibilityRays) {
+            SplitMix64 at = linkRng(st.settings.seed, 0xE7037ED1A0B428DBull, li, p.link->source);
+            v = leafSourceVisibility(st, leaf, p.link->source, ls.element, ls.roots, samples, at,
+                                     rays);
+        }
+        p.visibility = v >= 0 ? v : double(p.link->visibility);
+    }
+}
 
 // A leaf's form factors may sum past 1 by this much (quadrature) before the
 // correction takes it for a surface counted twice.
@@ -1042,27 +1110,15 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
         return Eigen::Array4d(b[0], b[1], b[2], 1.0);
     };
     auto every = [](int) { return true; };
-    // The roots' light, A times radiosity (channel sum), as prefix sums over
-    // clusterRoots: where a leaf's shadow rays to a cluster source go.
-    std::vector<double> rootLight;
     const int leafRays = kLeafVisibilityRays * st.settings.visibilityRays;
-    if (!st.clusters.empty() && leafRays > 0) {
-        rootLight.assign(st.clusterRoots.size() + 1, 0.0);
-        for (size_t k = 0; k < st.clusterRoots.size(); ++k) {
-            const Element& e = st.elements[st.clusterRoots[k]];
-            rootLight[k + 1] = rootLight[k] + e.area * e.radiosity.sum();
-        }
-    }
+    const bool leafVisibility = !st.clusters.empty() && leafRays > 0;
+    const LightSampling sampling =
+        leafVisibility
+            ? lightSampling(st, [&](int e) -> const Rgb& { return st.elements[e].radiosity; })
+            : LightSampling{};
     chunkedFor(st, arena, n, 64, [&](const tbb::blocked_range<int>& range) {
         RayCounter rays;
-        // The leaf's partly blocked cluster links, their light and form
-        // factor at the leaf, visibility left out.
-        struct Partial {
-            const Link* link;
-            Rgb light;
-            double formFactor;  // of the source at the leaf
-        };
-        std::vector<Partial> partial;
+        std::vector<PartialLink> partial;  // the leaf's partly blocked cluster links
         for (int li = range.begin(); li < range.end(); ++li) {
             Element& leaf = st.elements[li];
             if (!leaf.leaf()) continue;
@@ -1103,7 +1159,7 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                 const Eigen::Array4d light4 =
                     clusterLightAt(st, leaf, leafRadius, budget, l.source, radiosityAndOne, every);
                 const Rgb light = light4.head<3>();
-                if (l.visibility > 0 && l.visibility < 1 && !rootLight.empty()) {
+                if (l.visibility > 0 && l.visibility < 1 && leafVisibility) {
                     partial.push_back({&l, light, light4[3]});
                 } else {
                     addCluster(light, light4[3], l.visibility);
@@ -1111,37 +1167,13 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             };
             leafChainLight(st, li, radiosity, every, meanFormFactor, exactOf, every, fromCluster,
                            hierarchical, exact);
-            // A partly blocked cluster link's visibility is an average over
-            // all the patches of both nodes, the hidden ones too (a box
-            // top's patches and the box's bottom inside the floor alike):
-            // at the leaf, rays from its centre to the source's light say
-            // how much of it arrives. leafRays of them per leaf, shared
-            // among its partly blocked links by their light (stratified);
-            // a link whose share is under kMinLeafVisibilityRays keeps its
-            // own visibility and casts none. Measured (clustered, absorbed
-            // / emitted and face error against all-pairs, tests/python/
-            // test_large_inputs.py): the room with intersecting boxes of
-            // 1,824 faces 0.9597 and 6.0% before, 0.9837 and 2.1% with
-            // this and the cluster links' own form factors in the closure
-            // (below); with one but not the other 0.9711 and 0.9595.
-            double total = 0;
-            for (const Partial& p : partial) total += p.light.sum();
-            SplitMix64 rng = linkRng(st.settings.seed, 0xA0761D6478BD642Full, li, li);
-            const double step = total / leafRays;
-            double next = rng.uniform() * step, before = 0;
-            for (const Partial& p : partial) {
-                before += p.light.sum();
-                int samples = 0;
-                for (; next < before && samples < leafRays; next += step) ++samples;
-                double v = -1;
-                if (samples >= kMinLeafVisibilityRays) {
-                    SplitMix64 at =
-                        linkRng(st.settings.seed, 0xE7037ED1A0B428DBull, li, p.link->source);
-                    v = leafSourceVisibility(st, leaf, p.link->source, rootLight, samples, at,
-                                             rays);
-                }
-                addCluster(p.light, p.formFactor, v >= 0 ? v : double(p.link->visibility));
-            }
+            // Measured (clustered, absorbed / emitted and face error
+            // against all-pairs, tests/python/test_large_inputs.py): the
+            // room with intersecting boxes of 1,824 faces 0.9597 and 6.0%
+            // before, 0.9839 and 2.1% with this and the cluster links' own
+            // form factors in the closure (above).
+            partialVisibility(st, leaf, li, partial, sampling, leafRays, rays);
+            for (const PartialLink& p : partial) addCluster(p.light, p.formFactor, p.visibility);
             // More than the whole hemisphere: a shadow the coarse links'
             // rays missed (an ancestor's link to a floor that a block right
             // under this leaf hides) counts a surface twice. Scale it back.
@@ -1342,6 +1374,17 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
         return;
     }
     auto visit = [&](int node) { return visitNode[isCluster(node) ? n + ~node : node] != 0; };
+    // The leaves' own visibility of partly blocked cluster links, as the
+    // solve's correction measures it, of the change's light: at the fine
+    // reach only (a face an AR update changed). An FE update keeps the links'
+    // visibility (bench_scale, room 10k, FE against naive 2.04% with the
+    // rays, 2.38% without; at 100k FE 0.56 s with them, 0.32 s without).
+    const int leafRays = kUpdateLeafVisibilityRays * st.settings.visibilityRays;
+    const bool leafVisibility =
+        !st.clusters.empty() && leafRays > 0 &&
+        std::find(st.emissionChangedFaces.begin(), st.emissionChangedFaces.end(), kChangedFine) !=
+            st.emissionChangedFaces.end();
+    const LightSampling sampling = leafVisibility ? lightSampling(st, change) : LightSampling{};
     // For a varying change, its parts as exactFrom weighs them (descendants
     // down to kCorrectionSourceDepth levels, or leaves) side by side, and
     // their area moments:
@@ -1413,6 +1456,8 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
     }
     arena.execute([&] {
         tbb::parallel_for(tbb::blocked_range<int>(0, n, 64), [&](const tbb::blocked_range<int>& r) {
+            RayCounter rays;
+            std::vector<PartialLink> partial;
             for (int li = r.begin(); li < r.end(); ++li) {
                 Element& leaf = st.elements[li];
                 if (!leaf.leaf() || li >= static_cast<int>(st.transportAdd.size())) continue;
@@ -1493,14 +1538,22 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
                 // Cluster links from clusters holding a change, at the leaf
                 // (as normalizeTransport evaluates them).
                 const double budget = kUpdateClusterPartError * leaf.irradiance.maxCoeff();
+                partial.clear();
                 auto fromCluster = [&](const Link& l) {
                     if (!nodeActive(l.source)) return;
                     hierarchical += double(l.formFactor) * l.visibility * nodeDelta(l.source);
-                    exact += double(l.visibility) * clusterLightAt(st, leaf, leafRadius, budget,
-                                                                   l.source, nodeDelta, nodeActive);
+                    const Rgb light = clusterLightAt(st, leaf, leafRadius, budget, l.source,
+                                                     nodeDelta, nodeActive);
+                    if (l.visibility > 0 && l.visibility < 1 && leafVisibility) {
+                        partial.push_back({&l, light, 0.0});
+                    } else {
+                        exact += double(l.visibility) * light;
+                    }
                 };
                 leafChainLight(st, li, change, take, leafFactor, exactOf, visit, fromCluster,
                                hierarchical, exact);
+                partialVisibility(st, leaf, li, partial, sampling, leafRays, rays);
+                for (const PartialLink& p : partial) exact += p.visibility * p.light;
                 Eigen::Array3f add = Eigen::Array3f::Zero();
                 for (int c = 0; c < 3; ++c) {
                     add[c] = float(exact[c] - leaf.transportScale[c] * hierarchical[c]);
@@ -1511,6 +1564,8 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
                     st.transportAdd[li] += float(update->sign) * add;
                 }
             }
+            st.rays += rays.count;
+            st.rayNanoseconds += rays.nanoseconds;
         });
     });
     finish();

@@ -201,6 +201,59 @@ TEST(ClusterTest, LinkFormFactorIsThePointFormFactorFromAfar) {
     EXPECT_FALSE(makeClusterLink(t, 0, 5, l, rays));
 }
 
+TEST(ClusterTest, LeafVisibilityFollowsTheSourcesLight) {
+    // A small square under a cluster of four, two of them behind a blocker
+    // (the ones at x = +1: a ray to them crosses z = 5 at x = 0.5, where the
+    // blocker is; to the others at x = -0.5). The link's rays spread over
+    // all four patches: about half arrive. The leaf's rays go where the
+    // light is: none arrive when the blocked two are the bright ones, all
+    // when they are the dark ones.
+    std::vector<Element> roots = {square(Vec3(0, 0, 0), Vec3::UnitZ(), 0.1)};
+    for (double x : {-1.0, 1.0}) {
+        for (double y : {-0.2, 0.2}) roots.push_back(square(Vec3(x, y, 10), -Vec3::UnitZ(), 0.3));
+    }
+    auto state = stateOf(roots);
+    SolverState& s = *state;
+    s.settings.visibilityRays = 16;
+    s.rayOffset = 1e-6;
+    std::vector<std::array<Vec3, 3>> triangles;
+    const Vec3 b0(0.2, -2, 5), b1(2, -2, 5), b2(2, 2, 5), b3(0.2, 2, 5);  // the blocker
+    triangles.push_back({b0, b1, b2});
+    triangles.push_back({b0, b2, b3});
+    s.visibility = makeEmbreeVisibility(triangles);
+    buildClusters(s);
+    int upper = -1;
+    for (size_t c = 0; c < s.clusters.size(); ++c) {
+        if (s.clusters[c].numRoots == 4 && s.clusters[c].centroid.z() > 5) upper = int(c);
+    }
+    ASSERT_GE(upper, 0);
+    Link l;
+    RayCounter rays;
+    ASSERT_TRUE(makeClusterLink(s, 0, ~upper, l, rays));
+    EXPECT_GT(l.visibility, 0.25f);
+    EXPECT_LT(l.visibility, 0.75f);
+    for (bool blockedBright : {true, false}) {
+        std::vector<float> light(s.elements.size(), 0.0f);
+        for (int r = 1; r < 5; ++r) {
+            const bool blocked = s.elements[r].centroid.x() > 0;
+            light[r] = blocked == blockedBright ? float(s.elements[r].area) : 0.0f;
+        }
+        std::vector<double> rootLight(s.clusterRoots.size() + 1, 0.0);
+        for (size_t k = 0; k < s.clusterRoots.size(); ++k) {
+            rootLight[k + 1] = rootLight[k] + light[s.clusterRoots[k]];
+        }
+        SplitMix64 rng{7};
+        const double v =
+            leafSourceVisibility(s, s.elements[0], ~upper, light, rootLight, 16, rng, rays);
+        EXPECT_EQ(v, blockedBright ? 0.0 : 1.0);
+    }
+    // A source that sends nothing: no estimate.
+    std::vector<float> dark(s.elements.size(), 0.0f);
+    std::vector<double> none(s.clusterRoots.size() + 1, 0.0);
+    SplitMix64 rng{7};
+    EXPECT_EQ(leafSourceVisibility(s, s.elements[0], ~upper, dark, none, 16, rng, rays), -1.0);
+}
+
 TEST(ClusterTest, SphereVariation) {
     EXPECT_TRUE(std::isinf(sphereVariation(1.0, 1.0)));
     EXPECT_NEAR(sphereVariation(3.0, 1.0), 3.0, 1e-12);  // (4/2)^2 - 1
