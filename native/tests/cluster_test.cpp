@@ -41,6 +41,14 @@ std::unique_ptr<SolverState> stateOf(const std::vector<Element>& roots) {
     return s;
 }
 
+// The cluster of four roots above z = 5 (the tests' sources at z = 10), or -1.
+int upperFour(const SolverState& s) {
+    for (size_t c = 0; c < s.clusters.size(); ++c) {
+        if (s.clusters[c].numRoots == 4 && s.clusters[c].centroid.z() > 5) return int(c);
+    }
+    return -1;
+}
+
 TEST(BoxTreeTest, EveryBoxOnceAndNodesAfterTheirParents) {
     std::mt19937 rng(3);
     std::uniform_real_distribution<float> u(0, 10);
@@ -179,10 +187,7 @@ TEST(ClusterTest, LinkFormFactorIsThePointFormFactorFromAfar) {
     SolverState& s = *state;
     s.settings.visibilityRays = 0;
     buildClusters(s);
-    int upper = -1;
-    for (size_t c = 0; c < s.clusters.size(); ++c) {
-        if (s.clusters[c].numRoots == 4 && s.clusters[c].centroid.z() > 5) upper = int(c);
-    }
+    const int upper = upperFour(s);
     ASSERT_GE(upper, 0);
     Link l;
     RayCounter rays;
@@ -222,10 +227,7 @@ TEST(ClusterTest, LeafVisibilityFollowsTheSourcesLight) {
     triangles.push_back({b0, b2, b3});
     s.visibility = makeEmbreeVisibility(triangles);
     buildClusters(s);
-    int upper = -1;
-    for (size_t c = 0; c < s.clusters.size(); ++c) {
-        if (s.clusters[c].numRoots == 4 && s.clusters[c].centroid.z() > 5) upper = int(c);
-    }
+    const int upper = upperFour(s);
     ASSERT_GE(upper, 0);
     Link l;
     RayCounter rays;
