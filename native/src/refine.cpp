@@ -1006,11 +1006,11 @@ constexpr int kLeafVisibilityRays = 8;
 // the leaf from its own (its estimate would be noise), it keeps its own.
 constexpr int kMinLeafVisibilityRays = 4;
 // The same in an AR update's correction, of the change's light. bench_scale,
-// clustered, AR against naive with them / without: room 1k 1.15% / 1.25%,
-// 10k 2.11% / 2.35%; Cornell 10k 1.33% / 1.38%. At 100k faces they took AR
-// from 0.44 to 0.74 s (room; 0.41 to 0.67 s Cornell; a busier machine).
-// Eight rays per link's ray gave the same errors at twice the cost.
-constexpr int kUpdateLeafVisibilityRays = 2;
+// clustered, AR against naive with 1 / 2 / none: room 1k 1.19% / 1.15% /
+// 1.25%, 10k 2.15% / 2.11% / 2.35%; Cornell 10k 1.35% / 1.33% / 1.38%. AR at
+// 100k faces took 0.45 s with 1 (room; Cornell 0.43 s; 0.44 / 0.41 s
+// without), 0.63-0.74 s with 2 (a busier machine).
+constexpr int kUpdateLeafVisibilityRays = 1;
 
 // A leaf's partly blocked cluster link: its light and form factor at the
 // leaf, visibility left out, and its visibility at the leaf.
