@@ -245,6 +245,14 @@ class BusyGuard {
     std::unique_lock<std::mutex> lock_;
 };
 
+// A method setting one of the solver's switches, under the busy guard.
+auto switchSetter(void (hirad::Solver::*set)(bool)) {
+    return [set](PySolver& s, bool on) {
+        BusyGuard guard(s);
+        (s.solver.get()->*set)(on);
+    };
+}
+
 void requireSolved(const PySolver& s, const char* what) {
     if (!s.solver->solved()) throw std::runtime_error(std::string(what) + ": solve() first");
 }
@@ -867,35 +875,19 @@ previous solution.)doc")
         .def("set_light_emission", &setLightEmission, py::arg("light"), py::arg("emission"),
              py::arg("method") = "ar")
         .def("lights", &lightsList, "List of dicts: id, face, kind, emission.")
-        .def(
-            "set_refine_receivers",
-            [](PySolver& s, bool on) {
-                BusyGuard guard(s);
-                s.solver->setRefineReceivers(on);
-            },
-            py::arg("on"),
-            "AR option: the new light's links may also refine their receivers (sharper new "
-            "shadows).")
-        .def(
-            "set_fold_on_remove",
-            [](PySolver& s, bool on) {
-                BusyGuard guard(s);
-                s.solver->setFoldOnRemove(on);
-            },
-            py::arg("on"),
-            "Mesh folding (on by default): removing a light that AR refined for puts the mesh "
-            "back as it was before it, once every later AR light is gone too. Off keeps AR's "
-            "refinement.")
-        .def(
-            "set_correction_by_parts",
-            [](PySolver& s, bool on) {
-                BusyGuard guard(s);
-                s.solver->setCorrectionByParts(on);
-            },
-            py::arg("on"),
-            "On by default: a light update re-evaluates the leaf transport correction for its "
-            "own faces only (unclustered scenes). Off re-evaluates it for every face changed "
-            "since the last solve: the reference the default is tested against.")
+        .def("set_refine_receivers", switchSetter(&hirad::Solver::setRefineReceivers),
+             py::arg("on"),
+             "AR option: the new light's links may also refine their receivers (sharper new "
+             "shadows).")
+        .def("set_fold_on_remove", switchSetter(&hirad::Solver::setFoldOnRemove), py::arg("on"),
+             "Mesh folding (on by default): removing a light that AR refined for puts the mesh "
+             "back as it was before it, once every later AR light is gone too. Off keeps AR's "
+             "refinement.")
+        .def("set_correction_by_parts", switchSetter(&hirad::Solver::setCorrectionByParts),
+             py::arg("on"),
+             "On by default: a light update re-evaluates the leaf transport correction for its "
+             "own faces only (unclustered scenes). Off re-evaluates it for every face changed "
+             "since the last solve: the reference the default is tested against.")
         .def("radiosity_at", &radiosityAt, py::arg("face_ids"), py::arg("points"),
              R"doc(Outgoing radiance (emission included) at world points on given faces.
 

@@ -235,6 +235,21 @@ namespace {
 // A point on the node for shadow sample (u, a, b) in [0,1)^3 and the normal
 // there: on a cluster, the root patch at area fraction u of its range, then
 // point (a, b) on it; on an element, point (a, b).
+// The position in clusterRoots of cluster c's root at fraction u in [0, 1)
+// of `prefix` (prefix sums over clusterRoots, as clusterRootArea), and in
+// `within` where u falls inside that root's share, in [0, 1].
+int rootAt(const Cluster& c, const std::vector<double>& prefix, double u, double* within) {
+    const double* first = prefix.data() + c.firstRoot;
+    const double target = first[0] + u * (first[c.numRoots] - first[0]);
+    const int k =
+        static_cast<int>(std::upper_bound(first + 1, first + c.numRoots, target) - (first + 1));
+    if (within) {
+        const double width = first[k + 1] - first[k];
+        *within = width > 0 ? std::clamp((target - first[k]) / width, 0.0, 1.0) : 0.5;
+    }
+    return c.firstRoot + k;
+}
+
 void samplePoint(const SolverState& s, int node, double u, double a, double b, Vec3& x, Vec3& n) {
     if (!isCluster(node)) {
         const Element& el = s.elements[node];
@@ -242,11 +257,8 @@ void samplePoint(const SolverState& s, int node, double u, double a, double b, V
         n = el.normal;
         return;
     }
-    const Cluster& c = s.clusters[~node];
-    const double* first = s.clusterRootArea.data() + c.firstRoot;
-    const double target = first[0] + u * (first[c.numRoots] - first[0]);
-    const double* it = std::upper_bound(first + 1, first + c.numRoots, target);
-    const SolverState::RootShape& r = s.clusterRootShapes[c.firstRoot + (it - (first + 1))];
+    const SolverState::RootShape& r =
+        s.clusterRootShapes[rootAt(s.clusters[~node], s.clusterRootArea, u, nullptr)];
     auto corner = [&](int k) { return Vec3(r.corners[k][0], r.corners[k][1], r.corners[k][2]); };
     // As elementPoint: bilinear on quads, the area-preserving warp on triangles.
     if (r.numCorners == 4) {
@@ -330,13 +342,9 @@ double leafSourceVisibility(const SolverState& s, const Element& leaf, int sourc
                             int samples, SplitMix64& rng, RayCounter& rays) {
     constexpr int kMax = 256;
     samples = std::min(samples, kMax);
-    double total = 0;
-    const double* first = nullptr;
     if (isCluster(source)) {
         const Cluster& c = s.clusters[~source];
-        first = rootLight.data() + c.firstRoot;
-        total = first[c.numRoots] - first[0];
-        if (!(total > 0)) return -1;
+        if (!(rootLight[c.firstRoot + c.numRoots] - rootLight[c.firstRoot] > 0)) return -1;
     }
     double a[kMax], b[kMax];
     nRooks(rng, samples, a, b);
@@ -349,16 +357,8 @@ double leafSourceVisibility(const SolverState& s, const Element& leaf, int sourc
         // u in [0, 1): which part of the source's light the sample stands
         // for, spent level by level (the root, then down its quadtree).
         double u = (i + rng.uniform()) / samples;
-        int e = source;
-        if (first) {
-            const Cluster& c = s.clusters[~source];
-            const double target = first[0] + u * total;
-            const double* it = std::upper_bound(first + 1, first + c.numRoots, target);
-            const int k = static_cast<int>(it - (first + 1));
-            e = s.clusterRoots[c.firstRoot + k];
-            const double width = first[k + 1] - first[k];
-            u = width > 0 ? std::clamp((target - first[k]) / width, 0.0, 1.0) : 0.5;
-        }
+        int e = isCluster(source) ? s.clusterRoots[rootAt(s.clusters[~source], rootLight, u, &u)]
+                                  : source;
         // Down to a leaf, each child in proportion to its light (its area
         // where none has any): the dark parts of a patch that another
         // surface cuts through draw no rays.

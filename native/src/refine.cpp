@@ -20,6 +20,7 @@
 #include <cstdint>
 #include <limits>
 #include <stdexcept>
+#include <type_traits>
 
 #include "cluster.h"
 #include "formfactor_internal.h"
