@@ -42,6 +42,7 @@ add_library(hirad_core STATIC
   native/src/refine.cpp
   native/src/gather.cpp
   native/src/final_gather.cpp
+  native/src/sample_points.cpp
   native/src/reconstruct.cpp
   native/src/solver.cpp
   native/src/obj_io.cpp

@@ -406,8 +406,11 @@ void solve(PySolver& self, const py::object& progress) {
     if (pending) throw py::error_already_set(*pending);
 }
 
-py::array_t<double> radiosityAt(PySolver& self, py::handle faceIds, py::handle points,
-                                bool gather) {
+// The (face id, point) pairs of a point query `call` (radiosity_at,
+// sample_points), checked: ids in range, points finite.
+std::pair<std::vector<int>, std::vector<Vec3>> pointQuery(const PySolver& self, py::handle faceIds,
+                                                          py::handle points,
+                                                          const std::string& call) {
     const DoubleArray p = asMatrix(points, "points", -1, 3, "K");
     const py::ssize_t k = p.size() / 3;
     std::vector<int> faces;
@@ -427,7 +430,7 @@ py::array_t<double> radiosityAt(PySolver& self, py::handle faceIds, py::handle p
     // id must never reach an array index.
     for (size_t i = 0; i < faces.size(); ++i) {
         if (faces[i] < 0 || faces[i] >= self.numFaces) {
-            throw py::value_error("radiosity_at: face_ids[" + std::to_string(i) + "]: face " +
+            throw py::value_error(call + ": face_ids[" + std::to_string(i) + "]: face " +
                                   std::to_string(faces[i]) + " outside [0, " +
                                   std::to_string(self.numFaces) + ")");
         }
@@ -435,9 +438,15 @@ py::array_t<double> radiosityAt(PySolver& self, py::handle faceIds, py::handle p
     const std::vector<Vec3> pts = toVec3s(p);
     for (size_t i = 0; i < pts.size(); ++i) {
         if (!pts[i].allFinite()) {
-            throw py::value_error("radiosity_at: points[" + std::to_string(i) + "] is not finite");
+            throw py::value_error(call + ": points[" + std::to_string(i) + "] is not finite");
         }
     }
+    return {faces, pts};
+}
+
+py::array_t<double> radiosityAt(PySolver& self, py::handle faceIds, py::handle points,
+                                bool gather) {
+    const auto [faces, pts] = pointQuery(self, faceIds, points, "radiosity_at");
     BusyGuard guard(self);
     requireSolved(self, "radiosity_at");
     if (!gather) return rgbArray(self.solver->radiosityAt(faces, pts));
@@ -448,6 +457,38 @@ py::array_t<double> radiosityAt(PySolver& self, py::handle faceIds, py::handle p
         values = self.solver->gatherAt(faces, pts);
     }
     return rgbArray(values);
+}
+
+// Prepared samples of a solver (hirad::SamplePoints); keeps the solver alive.
+struct PySamplePoints {
+    std::unique_ptr<hirad::SamplePoints> samples;
+    PySolver* solver = nullptr;
+};
+
+PySamplePoints samplePoints(PySolver& self, py::handle faceIds, py::handle points) {
+    const auto [faces, pts] = pointQuery(self, faceIds, points, "sample_points");
+    BusyGuard guard(self);
+    requireSolved(self, "sample_points");
+    PySamplePoints out;
+    out.solver = &self;
+    py::gil_scoped_release release;
+    out.samples = self.solver->samplePoints(faces, pts);
+    return out;
+}
+
+py::dict samplePointsStats(const hirad::SamplePoints::Stats& s) {
+    py::dict d;
+    d["samples"] = s.samples;
+    d["links"] = s.links;
+    d["terms"] = s.terms;
+    d["light_terms"] = s.lightTerms;
+    d["bytes"] = s.bytes;
+    d["bytes_per_sample"] = s.samples > 0 ? double(s.bytes) / double(s.samples) : 0.0;
+    d["regathered"] = s.regathered;
+    d["relinked"] = s.relinked;
+    d["links_gathered"] = s.linksGathered;
+    d["refresh_seconds"] = s.refreshSeconds;
+    return d;
 }
 
 py::array_t<double> vertexRadiosity(PySolver& self, py::handle mesh) {
@@ -848,6 +889,37 @@ void registerSolver(py::module_& m) {
             << hirad::SolverSettings::autoClusterPatches() << " root patches)\n"
             << "Unknown or out-of-range settings raise ValueError naming the setting.";
 
+    py::class_<PySamplePoints>(m, "SamplePoints",
+                               "Prepared samples of a Solver (Solver.sample_points).")
+        .def(
+            "radiance",
+            [](PySamplePoints& p) {
+                BusyGuard guard(*p.solver);
+                std::vector<hirad::Rgb> values;
+                {
+                    py::gil_scoped_release release;
+                    values = p.samples->radiance();
+                }
+                return rgbArray(values);
+            },
+            "(K, 3) float64 outgoing radiance (emission included) at the points, refreshed "
+            "first if the solver changed since the last call.")
+        .def(
+            "regather",
+            [](PySamplePoints& p) {
+                BusyGuard guard(*p.solver);
+                py::gil_scoped_release release;
+                p.samples->regather();
+            },
+            "Gathers every point again from the current solution (new lights then get their "
+            "exact coverage).")
+        .def(
+            "stats", [](const PySamplePoints& p) { return samplePointsStats(p.samples->stats()); },
+            "Dict: samples, links, terms, light_terms, bytes, bytes_per_sample, and of the last "
+            "refresh: regathered (points gathered whole), relinked (points with new links), "
+            "links_gathered, refresh_seconds.")
+        .def("__len__", [](const PySamplePoints& p) { return p.samples->size(); });
+
     py::class_<PySolver>(m, "Solver",
                          "Hierarchical radiosity solver (Hanrahan, Salzman, "
                          "Aupperle, SIGGRAPH 1991).")
@@ -897,16 +969,41 @@ previous solution.)doc")
              "own faces only (unclustered scenes). Off re-evaluates it for every face changed "
              "since the last solve: the reference the default is tested against.")
         .def("radiosity_at", &radiosityAt, py::arg("face_ids"), py::arg("points"),
-             py::arg("gather") = false,
+             py::arg("gather") = true,
              R"doc(Outgoing radiance (emission included) at world points on given faces.
 
 face_ids: (K,) int scene-wide face ids (or one int for all points).
 points:   (K, 3) float world points; points off the face are clamped onto it.
-gather:   False: the reflected light is the smooth reconstruction read off the
-          elements. True: a final gather at each point, every link that reaches
-          the point's element re-evaluated from the point (its own form factors
-          and shadow rays, settings' visibility_rays per link); slower.
+gather:   True (default): a final gather at each point, every link that
+          reaches the point's element re-evaluated from the point (its own form
+          factors and shadow rays, settings' visibility_rays per link). False:
+          the smooth reconstruction read off the elements, much faster and
+          further from the true light.
 Returns (K, 3) float64 radiance. Raises RuntimeError before solve().)doc")
+        .def(
+            "emission_at",
+            [](PySolver& self, py::handle faceIds, py::handle points) {
+                const auto [faces, pts] = pointQuery(self, faceIds, points, "emission_at");
+                BusyGuard guard(self);
+                requireSolved(self, "emission_at");
+                return rgbArray(self.solver->emissionAt(faces, pts));
+            },
+            py::arg("face_ids"), py::arg("points"),
+            "(K, 3) float64: the emission alone at the points (the faces' own plus each "
+            "light's coverage there, exact as in radiosity_at). Arguments as radiosity_at.")
+        .def("sample_points", &samplePoints, py::arg("face_ids"), py::arg("points"),
+             py::keep_alive<0, 1>(),
+             R"doc(Prepared samples: the final gather at fixed points, kept current.
+
+face_ids, points: as radiosity_at. Gathers the points now (as radiosity_at with
+gather=True) and keeps each link's weights, so that after add_light,
+edit_lights, remove_light or set_light_emission (any method) radiance()
+refreshes them by a sparse product over the new radiosities: a link still
+there keeps its weights, a new one (AR's refinement) is gathered from the
+point, and every point again after a naive update or solve(). A light added
+after a point's gather reaches it through the radiosities (its mean coverage
+of the source's elements) until the point is gathered again (regather());
+a point's own emission is always exact. Returns a SamplePoints.)doc")
         .def(
             "face_radiosity",
             [](PySolver& s) {

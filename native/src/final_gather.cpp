@@ -5,6 +5,8 @@
 // point form factor, times the visibility of shadow rays cast from the point
 // to the source. Direct light then has the point's own form factors and
 // shadows, and the indirect light is one gather of the hierarchical solution.
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 
 #include "cluster.h"
@@ -25,6 +27,20 @@ constexpr std::uint64_t kGatherSalt = 0x8BB84B93962EACC9ull;
 constexpr int kPolygonRegionDepth = 6;
 constexpr int kMaskRegionDepth = 3;
 
+// A cell whose radius is under this fraction of its distance from the point
+// is not split: the kernel varies by about this ratio squared across it,
+// and its mean coverage times its form factor is as good (at 0.05 the
+// first-order error along a light's edge reached 0.2% of its direct light).
+constexpr double kRegionFarRatio = 0.01;
+
+double cellRadius(const Element& cell, const Vec3& centre) {
+    double r2 = 0;
+    for (int k = 0; k < cell.numCorners; ++k) {
+        r2 = std::max(r2, (cell.corners[k] - centre).squaredNorm());
+    }
+    return std::sqrt(r2);
+}
+
 // The form factor from point `at` to the part of cell `cell` (a source
 // element or a piece of one) that region `r` covers, weighted by the
 // coverage: the cell's exact point form factor where r contains it, by
@@ -37,6 +53,12 @@ double regionFormFactor(const Element& at, const Element& cell, const Region& r,
                                               cell.normal);
     if (overlap == Overlap::kContained || !(f > 0)) return f;
     if (depth == 0) return r.coverage(cell.corners, cell.numCorners) * f;
+    Vec3 centre = Vec3::Zero();
+    for (int k = 0; k < cell.numCorners; ++k) centre += cell.corners[k];
+    centre /= cell.numCorners;
+    if (cellRadius(cell, centre) < kRegionFarRatio * (centre - at.centroid).norm()) {
+        return r.coverage(cell.corners, cell.numCorners) * f;
+    }
     double sum = 0;
     for (int k = 0; k < 4; ++k) {
         Element piece;
@@ -47,6 +69,15 @@ double regionFormFactor(const Element& at, const Element& cell, const Region& r,
     }
     return sum;
 }
+
+}  // namespace
+
+double lightFormFactor(const Element& at, const Element& source, const LightRecord& light) {
+    const int depth = light.kind == "mask" ? kMaskRegionDepth : kPolygonRegionDepth;
+    return regionFormFactor(at, source, *light.region, depth);
+}
+
+namespace {
 
 // What the dynamic lights on element source l.source bring to `at` beyond
 // the mean coverage its leaves emit (pointLinkLightsPart): their emission
@@ -59,13 +90,43 @@ Rgb lightsCorrection(const SolverState& st,
     if (lightsOn[src.face].empty()) return Rgb::Zero();
     Rgb exact = Rgb::Zero();
     for (const LightRecord* light : lightsOn[src.face]) {
-        const int depth = light->kind == "mask" ? kMaskRegionDepth : kPolygonRegionDepth;
-        exact += regionFormFactor(at, src, *light->region, depth) * light->emission;
+        exact += lightFormFactor(at, src, *light) * light->emission;
     }
     return exact - pointLinkLightsPart(st, at, l, f);
 }
 
 }  // namespace
+
+Element gatherPointElement(const SolverState& st, const Element& leaf, const Vec3& x) {
+    // The point as an element of no size, lifted off its surface by the
+    // shadow rays' offset: the patches in its own plane (its own root, and
+    // others of a cluster that holds it) then lie below its tangent plane
+    // and send it nothing, whatever the rounding of x.
+    Element at;
+    at.normal = leaf.normal;
+    at.centroid = x + st.rayOffset * leaf.normal;
+    at.area = 0;
+    return at;
+}
+
+double gatherVisibility(const SolverState& st, const LightSampling& sampling, const Element& at,
+                        int li, const Link& l, int rays, std::uint64_t key, RayCounter& counter) {
+    if (rays <= 0) return 1;
+    // A link that the solve's rays found wholly open or wholly blocked is so
+    // from every point of its receiver (the rays spread over both ends): the
+    // point's rays go to the links in part blocked only, the shadows' edges.
+    const double linkVisibility = l.visibility;
+    if (st.settings.visibilityRays > 0 && (linkVisibility == 0 || linkVisibility == 1)) {
+        return linkVisibility;
+    }
+    const int source = l.source;
+    SplitMix64 rng = linkRng(st.settings.seed ^ key, kGatherSalt, li, source);
+    const double visibility =
+        leafSourceVisibility(st, at, source, sampling.element, sampling.roots, rays, rng, counter);
+    // No sample faces the point: what little the source sends there is
+    // taken as unblocked.
+    return visibility < 0 ? 1 : visibility;
+}
 
 std::uint64_t gatherPointKey(int face, const Vec3& x) {
     SplitMix64 h{std::uint64_t(std::uint32_t(face))};
@@ -83,14 +144,7 @@ Rgb gatheredAt(const SolverState& st, const LightSampling& sampling,
                const std::vector<std::vector<const LightRecord*>>& lightsOn, int li, const Vec3& x,
                int rays, std::uint64_t key) {
     const Element& leaf = st.elements[li];
-    // The point as an element of no size, lifted off its surface by the
-    // shadow rays' offset: the patches in its own plane (its own root, and
-    // others of a cluster that holds it) then lie below its tangent plane
-    // and send it nothing, whatever the rounding of x.
-    Element at;
-    at.normal = leaf.normal;
-    at.centroid = x + st.rayOffset * leaf.normal;
-    at.area = 0;
+    const Element at = gatherPointElement(st, leaf, x);
     RayCounter counter;  // the solve's statistics count the solve's rays only
     Rgb sum = Rgb::Zero();
     forEachChainList(st, li, [&](int, const std::vector<Link>& links) {
@@ -99,16 +153,7 @@ Rgb gatheredAt(const SolverState& st, const LightSampling& sampling,
             Rgb light = pointLinkLight(st, at, leaf, l, &f);
             if (!isCluster(l.source)) light += lightsCorrection(st, lightsOn, at, l, f);
             if (!(light.maxCoeff() > 0)) continue;
-            double visibility = 1;
-            if (rays > 0) {
-                SplitMix64 rng = linkRng(st.settings.seed ^ key, kGatherSalt, li, l.source);
-                visibility = leafSourceVisibility(st, at, l.source, sampling.element,
-                                                  sampling.roots, rays, rng, counter);
-                // No sample faces the point: what little the source sends
-                // there is taken as unblocked.
-                if (visibility < 0) visibility = 1;
-            }
-            sum += visibility * light;
+            sum += gatherVisibility(st, sampling, at, li, l, rays, key, counter) * light;
         }
     });
     return sum;

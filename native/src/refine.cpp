@@ -933,12 +933,25 @@ auto clusterLightAt(const SolverState& st, const Element& leaf, double leafRadiu
 // fLeaf. Uniform radiosity is left as it is (a closed room still gives
 // E / (1 - rho)).
 // exactFrom below for the source values value(e) (an Rgb per element).
+// The values may be any type that adds and scales as light (LinearLight
+// records which nodes a light comes from).
 template <class Value>
-Rgb exactFromValues(const SolverState& st, const Element& leaf, const Link& l, double fLeaf,
-                    const Value& value) {
+auto exactFromValues(const SolverState& st, const Element& leaf, const Link& l, double fLeaf,
+                     const Value& value) -> std::decay_t<decltype(value(l.source))> {
+    using Light = std::decay_t<decltype(value(l.source))>;
     const Element& src = st.elements[l.source];
-    if (src.leaf() || l.sourceVariation < kSmoothKernelVariation) return fLeaf * value(l.source);
-    Rgb t = Rgb::Zero();
+    // Seen from a point (a leaf of no size: the final gather), a part far
+    // enough away that the kernel hardly varies across it is taken whole:
+    // its mean radiosity is what its parts' kernel-weighted one would be.
+    auto farFromPoint = [&](int e) {
+        return leaf.area == 0 &&
+               nodeRadius(st, e) <
+                   kFarRadiusRatio * (st.elements[e].centroid - leaf.centroid).norm();
+    };
+    if (src.leaf() || l.sourceVariation < kSmoothKernelVariation || farFromPoint(l.source)) {
+        return Light(fLeaf * value(l.source));
+    }
+    Light t = Light::Zero();
     double wsum = 0;
     int stack[4 * kSourceDepth], depth[4 * kSourceDepth], top = 0;
     for (int c = src.firstChild; c < src.firstChild + 4; ++c) stack[top] = c, depth[top++] = 1;
@@ -946,7 +959,7 @@ Rgb exactFromValues(const SolverState& st, const Element& leaf, const Link& l, d
         --top;
         const int c = stack[top], level = depth[top];
         const Element& part = st.elements[c];
-        if (!part.leaf() && level < kSourceDepth) {
+        if (!part.leaf() && level < kSourceDepth && !farFromPoint(c)) {
             for (int k = part.firstChild; k < part.firstChild + 4; ++k) {
                 stack[top] = k, depth[top++] = level + 1;
             }
@@ -956,7 +969,7 @@ Rgb exactFromValues(const SolverState& st, const Element& leaf, const Link& l, d
         t += w * value(c);
         wsum += w;
     }
-    return wsum > 0 ? Rgb(fLeaf / wsum * t) : Rgb(fLeaf * value(l.source));
+    return wsum > 0 ? Light(fLeaf / wsum * t) : Light(fLeaf * value(l.source));
 }
 
 Rgb exactFrom(const SolverState& st, const Element& leaf, const Link& l, double fLeaf) {
@@ -1202,6 +1215,26 @@ Rgb pointLinkLight(const SolverState& st, const Element& at, const Element& leaf
         pointToPolygonFormFactor(at.centroid, at.normal, src.corners, src.numCorners, src.normal);
     if (formFactor) *formFactor = f;
     return exactFrom(st, at, l, f);
+}
+
+LinearLight pointLinkLinearLight(const SolverState& st, const Element& at, const Element& leaf,
+                                 const Link& l, double* formFactor) {
+    auto node = [&](int n) { return LinearLight::of(n, nodeRadiosity(st, n)); };
+    if (isCluster(l.source)) {
+        auto every = [](int) { return true; };
+        const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
+        return clusterLightAt(st, at, 0.0, budget, l.source, node, every);
+    }
+    const Element& src = st.elements[l.source];
+    const double f =
+        pointToPolygonFormFactor(at.centroid, at.normal, src.corners, src.numCorners, src.normal);
+    if (formFactor) *formFactor = f;
+    return exactFromValues(st, at, l, f, node);
+}
+
+double pointLinkWeighted(const SolverState& st, const Element& at, const Link& l, double f,
+                         const std::function<double(int)>& value) {
+    return exactFromValues(st, at, l, f, [&](int e) { return Rgb(Rgb::Constant(value(e))); })(0);
 }
 
 Rgb pointLinkLightsPart(const SolverState& st, const Element& at, const Link& l, double f) {

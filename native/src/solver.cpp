@@ -15,6 +15,7 @@
 #include "cluster.h"
 #include "dynamic.h"
 #include "reconstruct.h"
+#include "solver_impl.h"
 #include "state.h"
 
 namespace hirad {
@@ -182,47 +183,6 @@ std::unique_ptr<SolverState> buildState(const Scene& scene, const SolverSettings
 
 }  // namespace
 
-struct Solver::Impl {
-    Scene scene;
-    SolverSettings settings;
-    std::vector<LightRecord> lights;
-    int nextLightId = 0;
-    bool refineReceivers = false;
-    bool foldOnRemove = true;
-    bool correctionByParts = true;
-    // AR adds that can still be folded, oldest first (see setFoldOnRemove).
-    std::vector<ArJournal> journals;
-    bool hasLight(int id) const {
-        for (const LightRecord& l : lights) {
-            if (l.id == id) return true;
-        }
-        return false;
-    }
-    bool hasAnyLight(const std::vector<int>& ids) const {
-        for (int id : ids) {
-            if (hasLight(id)) return true;
-        }
-        return false;
-    }
-    std::unique_ptr<SolverState> state;
-    std::unique_ptr<Reconstruction> reconstruction;
-    SolverStats emptyStats;
-    // One arena for the solver's lifetime: light updates take milliseconds,
-    // and a new arena per call costs a noticeable part of that.
-    mutable std::unique_ptr<tbb::task_arena> arena;
-    tbb::task_arena& workers(int threads) const {
-        if (!arena || arena->max_concurrency() != threads) {
-            arena = std::make_unique<tbb::task_arena>(threads);
-        }
-        return *arena;
-    }
-
-    const SolverState& solvedState() const {
-        if (!state) throw std::logic_error("hirad: call solve() first");
-        return *state;
-    }
-};
-
 Solver::Solver(const Scene& scene, const SolverSettings& settings) : impl_(new Impl) {
     settings.validate();
     impl_->scene = scene;
@@ -345,6 +305,7 @@ void Solver::solve(const ProgressCallback& progress) {
     impl_->state = std::move(st);
     impl_->reconstruction = std::move(recon);
     impl_->journals.clear();
+    impl_->newSolution();
 }
 
 bool Solver::solved() const { return impl_->state != nullptr; }
@@ -474,6 +435,7 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
         impl_->state = std::move(st);
         impl_->reconstruction = std::move(recon);
         impl_->journals.clear();
+        impl_->newSolution();
     } else {
         SolverState& st = *impl_->state;
         tbb::task_arena& arena = impl_->workers(st.stats.threads > 0 ? st.stats.threads : 1);
@@ -495,6 +457,8 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
                                    correction, emissionBefore);
         bool folded = false;
         while (journals.size() > keep) {
+            ++impl_->folds;
+            impl_->lowestFolded = std::min(impl_->lowestFolded, journals.back().elementsBefore);
             for (int e : foldJournal(st, journals.back(), impl_->lights)) {
                 if (static_cast<size_t>(e) >= correction.whole.size()) {
                     correction.whole.resize(e + 1, 0);
@@ -549,6 +513,7 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
             recon.refreshValues(arena);  // the mesh part ran beside the sweeps
         }
     }
+    ++impl_->revision;
     SolverStats& s = impl_->state->stats;
     s.lastUpdateSeconds = secondsSince(start);
     s.lastUpdateMethod = updateMethodName(method);
@@ -739,8 +704,6 @@ int Solver::findLight(int light) const {
     throw InvalidInput("light " + std::to_string(light) + " does not exist");
 }
 
-namespace {
-
 // Throws InvalidInput naming the first bad query of `call`: counts that
 // differ, an unknown face, a point that is not finite.
 void checkPointQueries(const SolverState& st, const std::vector<int>& faces,
@@ -779,6 +742,8 @@ std::vector<std::vector<const LightRecord*>> lightsByFace(const SolverState& st,
     return lightsOn;
 }
 
+namespace {
+
 // The outgoing radiance at point p of face f by the final gather: the
 // emission there plus rho times what the links of its leaf bring to it, p
 // clamped onto the leaf first (onto the face: the leaf is the one holding
@@ -811,13 +776,25 @@ std::vector<Rgb> Solver::radiosityAt(const std::vector<int>& faces,
             [&](const tbb::blocked_range<size_t>& range) {
                 for (size_t i = range.begin(); i < range.end(); ++i) {
                     const int f = faces[i];
-                    const Rgb e = emissionAt(st, lightsOn, f, points[i]);
+                    const Rgb e = hirad::emissionAt(st, lightsOn, f, points[i]);
                     out[i] = st.faceNumRoots[f] > 0
                                  ? Rgb(e + impl_->reconstruction->reflectedAt(f, points[i]))
                                  : e;
                 }
             });
     });
+    return out;
+}
+
+std::vector<Rgb> Solver::emissionAt(const std::vector<int>& faces,
+                                    const std::vector<Vec3>& points) const {
+    const SolverState& st = impl_->solvedState();
+    checkPointQueries(st, faces, points, "emission_at");
+    const auto lightsOn = lightsByFace(st, impl_->lights);
+    std::vector<Rgb> out(faces.size());
+    for (size_t i = 0; i < faces.size(); ++i) {
+        out[i] = hirad::emissionAt(st, lightsOn, faces[i], points[i]);
+    }
     return out;
 }
 

@@ -24,6 +24,8 @@
 
 namespace hirad {
 
+struct RayCounter;  // sampling.h
+
 // A dynamic light: emission on the part of one face its region covers.
 struct LightRecord {
     int id = 0;
@@ -284,6 +286,39 @@ LightSampling radiositySampling(const SolverState& s);
 Rgb pointLinkLight(const SolverState& s, const Element& at, const Element& leaf, const Link& l,
                    double* formFactor = nullptr);
 
+// A light as a linear form of node radiosities: rgb its value for the
+// current ones, terms each node's coefficient (a node may appear more than
+// once). It adds and scales as an Rgb does, so that the light models that
+// evaluate a link (pointLinkLight) can record what they read.
+struct LinearLight {
+    Rgb rgb = Rgb::Zero();
+    std::vector<std::pair<int, double>> terms;
+    static LinearLight Zero() { return {}; }
+    static LinearLight of(int node, const Rgb& value) { return {value, {{node, 1.0}}}; }
+    LinearLight& operator+=(const LinearLight& o) {
+        rgb += o.rgb;
+        terms.insert(terms.end(), o.terms.begin(), o.terms.end());
+        return *this;
+    }
+};
+inline LinearLight operator*(double s, LinearLight l) {
+    l.rgb *= s;
+    for (auto& t : l.terms) t.second *= s;
+    return l;
+}
+inline double lightMax(const LinearLight& light) { return light.rgb.abs().maxCoeff(); }
+
+// refine.cpp: pointLinkLight as a linear form of the node radiosities it
+// reads (its rgb is pointLinkLight's value, up to rounding).
+LinearLight pointLinkLinearLight(const SolverState& s, const Element& at, const Element& leaf,
+                                 const Link& l, double* formFactor = nullptr);
+
+// refine.cpp: the weighting of pointLinkLight for element source l.source
+// applied to one value per element (e.g. a light's coverage of it): what
+// the source's parts of value(e) bring to `at` with point form factor f.
+double pointLinkWeighted(const SolverState& s, const Element& at, const Link& l, double f,
+                         const std::function<double(int)>& value);
+
 // refine.cpp: the part of pointLinkLight's light (element source l.source)
 // that the dynamic lights' emission on the source's leaves brings, as
 // pointLinkLight weighs it: each leaf emits its mean coverage times a
@@ -303,6 +338,17 @@ Rgb pointLinkLightsPart(const SolverState& s, const Element& at, const Link& l, 
 Rgb gatheredAt(const SolverState& s, const LightSampling& sampling,
                const std::vector<std::vector<const LightRecord*>>& lightsOn, int li, const Vec3& x,
                int rays, std::uint64_t key);
+
+// final_gather.cpp: the pieces of gatheredAt that prepared samples
+// (sample_points.cpp) share. The point x on leaf `leaf` as the element of
+// no size that gathers; the visibility of link l from it (by `rays` shadow
+// rays to its source where the link is partly blocked; 1 when none can be
+// cast); the form factor from it to the part of
+// element `source` that a light covers, weighted by the coverage.
+Element gatherPointElement(const SolverState& s, const Element& leaf, const Vec3& x);
+double gatherVisibility(const SolverState& s, const LightSampling& sampling, const Element& at,
+                        int li, const Link& l, int rays, std::uint64_t key, RayCounter& counter);
+double lightFormFactor(const Element& at, const Element& source, const LightRecord& light);
 
 // final_gather.cpp: a point's part of the gather's seed, from its face and
 // the bits of its coordinates: a point's value does not depend on the batch

@@ -64,14 +64,14 @@ def test_gather_closed_box_is_e_over_one_minus_rho():
     np.testing.assert_allclose(b, 2.0, rtol=0.01)
 
 
-def test_gather_false_is_the_default_reconstruction(room):
+def test_gather_is_the_default_and_false_the_reconstruction(room):
     s = builders.solve(room, min_area=2e-3)
     ids = np.arange(room.num_faces)
     points = np.full((room.num_faces, 3), 0.5)
     np.testing.assert_array_equal(s.radiosity_at(ids, points),
-                                  s.radiosity_at(ids, points, gather=False))
+                                  s.radiosity_at(ids, points, gather=True))
     assert not np.array_equal(s.radiosity_at(ids, points),
-                              s.radiosity_at(ids, points, gather=True))
+                              s.radiosity_at(ids, points, gather=False))
 
 
 def test_gather_same_seed_same_bits_on_one_and_two_threads():

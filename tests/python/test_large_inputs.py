@@ -311,7 +311,8 @@ def test_tiny_faces_match_the_floor_below(clustering):
     points = np.array(TINY_AT) * (1, 0, 1)
     below = floor[np.argmin(np.linalg.norm(centres[floor][None] - points[:, None], axis=2),
                             axis=1)]
-    ref = solver.radiosity_at(below, points)[:, 0]
+    # The floor's element solution there (face_radiosity is the tiny faces' own).
+    ref = solver.radiosity_at(below, points, gather=False)[:, 0]
     print(f"\ntiny faces, clustering={clustering}: B / floor below {np.round(b / ref, 4).tolist()}")
     assert np.all(np.isfinite(b)) and np.all(b > 0)
     np.testing.assert_allclose(b / ref, 1.0, atol=0.03)

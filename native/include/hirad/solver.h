@@ -94,6 +94,59 @@ struct ElementInfo {
     Vec3 corners[4];                   // counter-clockwise around normal
 };
 
+class Solver;
+
+// Prepared samples (Solver::samplePoints): points whose final gather is kept
+// as weights, so that a light update refreshes them by a sparse product.
+// Each sample keeps, per link that reaches it, the link's identity and the
+// light it brought as a linear form of the radiosities it read (node,
+// coefficient x visibility), and the exact-coverage light of the dynamic
+// lights on element sources (light id, coefficient). radiance() then takes
+// the current radiosities and emissions: a link still there keeps its
+// weights; a new one (AR's refinement, a receiver split) is gathered from
+// the point with its shadow rays; a sample whose leaf split, or whose
+// elements a fold removed, and every sample after a new solution (solve,
+// naive) is gathered again whole. A light added after a sample's gather
+// reaches it through the radiosities (its mean coverage of the source's
+// parts) until the sample is gathered again; a point's own emission is
+// always exact. Holds a pointer to its solver: destroy it first.
+class SamplePoints {
+  public:
+    ~SamplePoints();
+    SamplePoints(const SamplePoints&) = delete;
+    SamplePoints& operator=(const SamplePoints&) = delete;
+
+    // (K) outgoing radiance, emission included, refreshed first if the
+    // solver changed since the last call.
+    std::vector<Rgb> radiance();
+    // Gathers every sample again from the current solution.
+    void regather();
+    int size() const;
+
+    struct Stats {
+        std::int64_t samples = 0;
+        std::int64_t links = 0;       // link records over all samples
+        std::int64_t terms = 0;       // (node, weight) pairs
+        std::int64_t lightTerms = 0;  // (light, weight) pairs
+        std::int64_t bytes = 0;       // memory held, allocated capacity
+        // The last refresh: samples gathered whole, samples with some new
+        // links (and how many links were gathered), its wall time.
+        std::int64_t regathered = 0;
+        std::int64_t relinked = 0;
+        std::int64_t linksGathered = 0;
+        double refreshSeconds = 0;
+    };
+    Stats stats() const;
+
+  private:
+    friend class Solver;
+    struct Data;
+    SamplePoints(const Solver& solver, std::unique_ptr<Data> data);
+    void refresh(bool whole);
+    const Solver* solver_;
+    std::unique_ptr<Data> data_;
+};
+
 // Called between refinement passes on the calling thread with progress in
 // [0, 1]; return false to cancel (solve() then throws Cancelled and the
 // solver keeps its previous solution).
@@ -137,6 +190,17 @@ class Solver {
     // range.
     std::vector<Rgb> gatherAt(const std::vector<int>& faces, const std::vector<Vec3>& points,
                               int raysPerLink = -1) const;
+
+    // The emission alone at the points, exact as in radiosityAt (the faces'
+    // own plus each light's coverage there). Checked as radiosityAt.
+    std::vector<Rgb> emissionAt(const std::vector<int>& faces,
+                                const std::vector<Vec3>& points) const;
+
+    // Prepared samples at the points (checked as gatherAt checks them),
+    // gathered now; see SamplePoints.
+    std::unique_ptr<SamplePoints> samplePoints(const std::vector<int>& faces,
+                                               const std::vector<Vec3>& points,
+                                               int raysPerLink = -1) const;
 
     // Area-weighted mean outgoing radiance per input face (F entries; skipped
     // faces get their emission). This and the other queries throw
@@ -212,8 +276,11 @@ class Solver {
     std::vector<ElementInfo> elementInfo() const;
     std::vector<LinkInfo> linkInfo() const;
 
-  private:
+    // Opaque: the state behind this interface (src/solver_impl.h).
     struct Impl;
+
+  private:
+    friend class SamplePoints;
     std::unique_ptr<Impl> impl_;
     void applyLightUpdate(const std::vector<int>& faces,
                           const std::vector<const struct LightRecord*>& refined,

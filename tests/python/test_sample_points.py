@@ -1,0 +1,175 @@
+"""solver.sample_points: prepared samples, the final gather kept current by a sparse product.
+
+The reference is always a fresh gather of the same points (radiosity_at, gather=True) after
+the same updates. Where no shadow rays are cast (visibility_rays 0), the two differ only by
+the light of lights added after the samples' gather (through the radiosities, at their mean
+coverage of the sources' elements) and by the near clusters' expansion budget (1e-4 of the
+irradiance); with rays, also by the visibility of links whose sources' light changed (the
+rays go where the light was). The direct-light figures are checked against Lambert's
+formula (builders.lambert_ff).
+"""
+
+import numpy as np
+import pytest
+
+import _hirad
+import builders
+from conftest import small_room
+
+
+def rel_l2(a, b):
+    return float(np.sqrt(((a - b) ** 2).sum() / (b ** 2).sum()))
+
+
+def leaf_points(solver, count, seed=1):
+    """(faces, points): `count` leaf centroids drawn at random."""
+    el = solver.elements()
+    pick = np.random.default_rng(seed).choice(np.flatnonzero(el["leaf"]), count)
+    return el["face"][pick], el["centroid"][pick]
+
+
+BACK = 4  # small_room's z = 0 wall, facing +z
+QUAD = np.array([(0.6, 0.3, 0), (0.9, 0.3, 0), (0.85, 0.7, 0), (0.6, 0.75, 0)])
+LEFT = 2  # the x = 0 wall
+TRIANGLE = np.array([(0, 0.3, 0.3), (0, 0.6, 0.3), (0, 0.6, 0.7)])
+
+
+@pytest.fixture(params=[0, 16], ids=["no-rays", "16-rays"])
+def rays(request):
+    return request.param
+
+
+def test_prepared_equals_the_fresh_gather(rays):
+    s = builders.solve(small_room(), visibility_rays=rays)
+    s.add_light(BACK, QUAD, (3, 3, 3), "fe")  # a light known to the samples: exact coverage
+    faces, points = leaf_points(s, 1500)
+    pts = s.sample_points(faces, points)
+    assert len(pts) == 1500
+    fresh = s.radiosity_at(faces, points, gather=True)
+    # Float weights and radiosities: the same sum to 1e-5.
+    np.testing.assert_allclose(pts.radiance(), fresh, rtol=1e-5, atol=1e-8 * fresh.max())
+    stats = pts.stats()
+    assert stats["samples"] == 1500 and stats["regathered"] == 1500
+    assert stats["terms"] >= stats["links"] > 0
+    assert stats["bytes"] >= 8 * stats["terms"] + 20 * stats["links"]
+
+
+@pytest.mark.parametrize("method", ["fe", "ar"])
+def test_emission_change_of_a_known_light_is_a_sparse_product(method, rays):
+    # Without a new light, nothing but the radiosities and the light's emission change:
+    # no link is gathered again (FE; AR changes no mesh for a light it refined already).
+    s = builders.solve(small_room(), visibility_rays=rays)
+    light = s.add_light(BACK, QUAD, (3, 3, 3), method)
+    faces, points = leaf_points(s, 1500)
+    pts = s.sample_points(faces, points)
+    s.set_light_emission(light, (8, 2, 1), method)
+    got = pts.radiance()
+    fresh = s.radiosity_at(faces, points, gather=True)
+    stats = pts.stats()
+    assert stats["regathered"] == 0
+    if method == "fe":
+        assert stats["relinked"] == 0 and stats["links_gathered"] == 0
+    # Measured (no rays / 16 rays): FE 2e-6 / 8e-4, AR 2e-6 / 6e-4.
+    assert rel_l2(got, fresh) < (1e-4 if rays == 0 else 3e-3)
+
+
+@pytest.mark.parametrize("method", ["fe", "ar"])
+def test_a_new_light_reaches_the_samples(method, rays):
+    s = builders.solve(small_room(), visibility_rays=rays)
+    faces, points = leaf_points(s, 1500)
+    pts = s.sample_points(faces, points)
+    before = pts.radiance()
+    s.add_light(BACK, QUAD, (3, 3, 3), method)
+    s.add_light(LEFT, TRIANGLE, (2, 4, 2), method)
+    got = pts.radiance()
+    fresh = s.radiosity_at(faces, points, gather=True)
+    stats = pts.stats()
+    if method == "ar":
+        assert stats["relinked"] > 0 and stats["links_gathered"] > 0
+    else:
+        assert stats["relinked"] == 0
+    # The new lights bring a few percent more light; the samples follow to within their
+    # mean coverage of the sources (measured 1.4e-3 / 3.6e-3 FE, 3e-4 / 1.4e-3 AR) ...
+    assert rel_l2(fresh, before) > 0.05
+    assert rel_l2(got, fresh) < 0.01
+    # ... and a regather gives the fresh gather again.
+    pts.regather()
+    np.testing.assert_allclose(pts.radiance(), fresh, rtol=1e-5, atol=1e-8 * fresh.max())
+
+
+def test_removed_light_and_edit_batches(rays):
+    s = builders.solve(small_room(), visibility_rays=rays)
+    a = s.add_light(BACK, QUAD, (3, 3, 3), "fe")
+    faces, points = leaf_points(s, 1000)
+    pts = s.sample_points(faces, points)
+    s.remove_light(a, "fe")
+    assert rel_l2(pts.radiance(), s.radiosity_at(faces, points)) < (1e-4 if rays == 0 else 3e-3)
+    s.edit_lights(add=[{"face": LEFT, "polygon": TRIANGLE, "emission": (1, 2, 3)}], method="ar")
+    assert rel_l2(pts.radiance(), s.radiosity_at(faces, points)) < 0.01
+
+
+def test_naive_update_regathers_every_sample():
+    s = builders.solve(small_room())
+    faces, points = leaf_points(s, 800)
+    pts = s.sample_points(faces, points)
+    s.add_light(BACK, QUAD, (3, 3, 3), "naive")
+    got = pts.radiance()
+    assert pts.stats()["regathered"] == 800
+    fresh = s.radiosity_at(faces, points, gather=True)
+    np.testing.assert_allclose(got, fresh, rtol=1e-5, atol=1e-8 * fresh.max())
+
+
+def test_dark_scene_then_a_light_by_fe():
+    # Nothing emits at the solve, so every link brings nothing and casts no rays; once a
+    # light is added its links are gathered from the point (visibility included). Direct
+    # light at a floor point opposite the light: rho E F by Lambert's formula; the floor
+    # sees the light whole (the block stands elsewhere), and the closed room's walls
+    # (rho 0.5-0.6) add their bounces: measured 1.24 and 1.29 times the direct light.
+    s = builders.solve(small_room(light=0.0))
+    centre = np.array([[0.75, 0.0, 0.75], [0.8, 0.0, 0.3]])
+    floor = 0  # small_room's first face
+    pts = s.sample_points(np.full(2, floor), centre)
+    np.testing.assert_array_equal(pts.radiance(), 0.0)
+    ceiling_light = np.array([(0.6, 1.0, 0.6), (0.9, 1.0, 0.6), (0.9, 1.0, 0.9), (0.6, 1.0, 0.9)])
+    s.add_light(1, ceiling_light, (4, 4, 4), "fe")  # face 1: the ceiling, facing down
+    got = pts.radiance()
+    fresh = s.radiosity_at(np.full(2, floor), centre, gather=True)
+    assert pts.stats()["relinked"] == 2 and pts.stats()["links_gathered"] > 0
+    np.testing.assert_allclose(got, fresh, rtol=1e-5)
+    direct = 0.5 * 4 * builders.lambert_ff(centre, (0, 1, 0), ceiling_light)
+    assert np.all(got[:, 0] >= 0.99 * direct) and np.all(got[:, 0] <= 1.5 * direct)
+
+
+def test_unchanged_solver_returns_the_same_values_without_work():
+    s = builders.solve(small_room())
+    faces, points = leaf_points(s, 300)
+    pts = s.sample_points(faces, points)
+    first = pts.radiance()
+    np.testing.assert_array_equal(pts.radiance(), first)
+    # A failed update changes nothing.
+    with pytest.raises(ValueError):
+        s.remove_light(12345, "fe")
+    np.testing.assert_array_equal(pts.radiance(), first)
+
+
+def test_radiosity_at_gathers_by_default():
+    s = builders.solve(small_room())
+    faces, points = leaf_points(s, 50)
+    np.testing.assert_array_equal(s.radiosity_at(faces, points),
+                                  s.radiosity_at(faces, points, gather=True))
+    e = s.emission_at(faces, points)
+    np.testing.assert_array_equal(e, 0.0)  # leaves of reflecting faces: no emission
+    light_face = 6  # small_room's light quad, after the six walls
+    np.testing.assert_array_equal(s.emission_at([light_face], [[0.5, 0.999, 0.5]]), [[5, 5, 5]])
+
+
+def test_bad_queries_raise_value_error():
+    s = builders.solve(small_room())
+    with pytest.raises(ValueError, match=r"sample_points: points\[1\] is not finite"):
+        s.sample_points([0, 0], [[0.5, 0, 0.5], [np.nan, 0, 0]])
+    with pytest.raises(ValueError, match=r"sample_points: face_ids\[0\]: face 99"):
+        s.sample_points([99], [[0.5, 0, 0.5]])
+    with pytest.raises(ValueError, match="emission_at: face_ids"):
+        s.emission_at([-1], [[0.5, 0, 0.5]])
+    with pytest.raises(RuntimeError, match="solve"):
+        _hirad.Solver(small_room()).sample_points([0], [[0.5, 0, 0.5]])
