@@ -430,14 +430,160 @@ def texel_samples(uv, world, face_id, width, height):
 # Sampling
 
 
-def bake(solver, samples, width=None, height=None, chunk=1 << 20):
+# The final gather (radiosity_at with gather=True) costs tens of microseconds a point. The
+# reflected light it gives varies slowly but at the edges of shadows and lights, so it is
+# gathered adaptively in texel space, as an image is refined: a block of GATHER_BLOCK x
+# GATHER_BLOCK texels is gathered at its corners, its centre and its edges' midpoints; if
+# every one of those five is within GATHER_TOLERANCE of the block's radiance from the
+# bilinear value of the corners, and all nine lie on the texel's own face, the block's
+# texels interpolate its corners' reflected light; else it is split in four, down to
+# blocks of 2, and the texels left (edges, island borders, other faces) are gathered each.
+# A texel's emission is always its own (exact: emission_at), so a light's or a mask's edge
+# stays sharp.
+GATHER_BLOCK = 8
+GATHER_TOLERANCE = 0.02
+
+
+@dataclass(frozen=True)
+class GatherPlan:
+    """Which texels of a TexelSamples are gathered and how the others get the correction.
+
+    gathered: (G,) int64 sample indices gathered at their points.
+    interpolated: (I,) int64 sample indices whose reflected light is interpolated.
+    corners: (I, 4) int64 positions in `gathered` of each interpolated sample's block
+        corners; weights: (I, 4) float64 bilinear weights (rows sum to 1).
+    """
+
+    gathered: np.ndarray
+    interpolated: np.ndarray
+    corners: np.ndarray
+    weights: np.ndarray
+
+
+def _solver_values(solver, samples, index, gather, chunk):
+    """(len(index), 3) radiosity_at of the samples `index`, in chunks of `chunk` points."""
+    out = np.empty((len(index), 3))
+    for i in range(0, len(index), chunk):
+        j = min(i + chunk, len(index))
+        k = index[i:j]
+        out[i:j] = solver.radiosity_at(np.ascontiguousarray(samples.face_id[k]),
+                                       np.ascontiguousarray(samples.point[k]), gather=gather)
+    return out
+
+
+# The points of a block (offsets in units of half its size) that gather_plan reads: its
+# four corners, then its centre and the midpoints of its edges, each with the corners whose
+# mean is its bilinear value.
+_CORNERS = ((0, 0), (2, 0), (0, 2), (2, 2))
+_TESTS = (((1, 1), (0, 1, 2, 3)), ((1, 0), (0, 1)), ((0, 1), (0, 2)), ((2, 1), (1, 3)),
+          ((1, 2), (2, 3)))
+
+
+def _block_points(samples, index_of, index, block):
+    """(len(index), 9) sample indices of the corners and test points (_CORNERS, _TESTS) of
+    the block of size `block` holding each sample of `index` (-1 where that texel is no
+    sample of the sample's face), and the samples' (column, row) offsets in their block."""
+    width, height = samples.width, samples.height
+    col, row = samples.texel[index] % width, samples.texel[index] // width
+    dc, dr = col % block, row % block
+    offsets = list(_CORNERS) + [t[0] for t in _TESTS]
+    points = np.full((len(index), len(offsets)), -1, np.int64)
+    half = block // 2
+    for k, (oc, orow) in enumerate(offsets):
+        c, r = col - dc + oc * half, row - dr + orow * half
+        inside = (c < width) & (r < height)
+        points[inside, k] = index_of[r[inside] * width + c[inside]]
+    face = samples.face_id[index]
+    other = (points >= 0) & (samples.face_id[np.maximum(points, 0)] != face[:, None])
+    points[other] = -1
+    return points, dc, dr
+
+
+def gather_plan(solver, samples, block=GATHER_BLOCK, tolerance=GATHER_TOLERANCE, chunk=1 << 20):
+    """(GatherPlan, (G, 3) gathered radiance, (N, 3) emission) for the samples, by the
+    adaptive scheme above from blocks of `block` texels (a power of two; 1 gathers every
+    texel)."""
+    if block < 1 or block & (block - 1):
+        raise ValueError(f"gather block must be a power of two >= 1, got {block}")
+    n = len(samples.texel)
+    emission = solver.emission_at(np.ascontiguousarray(samples.face_id),
+                                  np.ascontiguousarray(samples.point))
+    index_of = np.full(samples.width * samples.height, -1, np.int64)
+    index_of[samples.texel] = np.arange(n)
+    values = np.zeros((n, 3))
+    done = np.zeros(n, bool)  # gathered
+    open_ = np.arange(n)  # neither gathered nor interpolated yet
+    parts = []  # (samples, corner sample indices, weights) per level
+    size = block
+    while size >= 2 and len(open_):
+        points, dc, dr = _block_points(samples, index_of, open_, size)
+        # A sample that is a corner of its block is one of the corners to gather.
+        at_corner = (dc == 0) & (dr == 0)
+        whole = np.all(points >= 0, axis=1) & ~at_corner
+        need = np.unique(np.concatenate([points[whole].ravel(), open_[at_corner]]))
+        need = need[~done[need]]
+        values[need] = _solver_values(solver, samples, need, True, chunk)
+        done[need] = True
+        cand = np.flatnonzero(whole)
+        reflected = values[points[cand]] - emission[points[cand]]  # (C, 9, 3)
+        level = np.abs(values[points[cand, :4]]).mean(axis=1).max(axis=1)
+        # Each test point against the bilinear value of the corners there: the curvature
+        # and the edges that interpolation would miss.
+        miss = np.zeros(len(cand))
+        for k, (_, of) in enumerate(_TESTS):
+            guess = reflected[:, list(of)].mean(axis=1)
+            miss = np.maximum(miss, np.abs(reflected[:, 4 + k] - guess).max(axis=1))
+        take = cand[miss <= tolerance * level]
+        a = (dc[take] / size)[:, None]
+        b = (dr[take] / size)[:, None]
+        parts.append((open_[take], points[take, :4],
+                      np.hstack([(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b])))
+        left = np.ones(len(open_), bool)
+        left[take] = False
+        open_ = open_[left]
+        open_ = open_[~done[open_]]
+        size //= 2
+    values[open_] = _solver_values(solver, samples, open_, True, chunk)
+    done[open_] = True
+    gathered = np.flatnonzero(done)
+    position = np.full(n, -1, np.int64)
+    position[gathered] = np.arange(len(gathered))
+    # A sample interpolated at one level may be a corner of a finer level's block, and then
+    # gathered: it keeps its gathered value.
+    parts = [tuple(a[~done[p[0]]] for a in p) for p in parts]
+    if parts:
+        interpolated = np.concatenate([p[0] for p in parts])
+        corners = position[np.concatenate([p[1] for p in parts])]
+        weights = np.concatenate([p[2] for p in parts])
+    else:
+        interpolated = np.zeros(0, np.int64)
+        corners, weights = np.zeros((0, 4), np.int64), np.zeros((0, 4))
+    plan = GatherPlan(gathered, interpolated, corners, weights)
+    return plan, values[gathered], emission
+
+
+def plan_values(plan, gathered_values, emission):
+    """(N, 3) radiance of every sample: the gathered ones as gathered, the others their
+    emission plus the reflected light of their block's corners, interpolated."""
+    out = emission.copy()
+    out[plan.gathered] = gathered_values
+    reflected = gathered_values - emission[plan.gathered]
+    out[plan.interpolated] += np.einsum("ik,ikc->ic", plan.weights, reflected[plan.corners])
+    return out
+
+
+def bake(solver, samples, width=None, height=None, chunk=1 << 20, gather=True,
+         block=GATHER_BLOCK):
     """Reads the solver at every sample: (height, width, 3) float32 linear radiance image
     (W sr^-1 m^-2, emission included); texels without a sample are 0.
 
     solver: a solved _hirad.Solver (or anything with radiosity_at(face_ids (K,), points
-        (K, 3)) -> (K, 3)). samples: TexelSamples from texel_samples for this solver's scene.
+        (K, 3), gather=...) -> (K, 3)). samples: TexelSamples from texel_samples for this
+        solver's scene.
     width, height: optional, must match samples.width / samples.height if given.
     chunk: points per radiosity_at call (bounds the temporary memory).
+    gather: True: the final gather by `gather_plan` (block: its block size, 1 for every
+        texel); False: the smooth reconstruction.
     Row 0 of the image is v = 0 (Blender's image.pixels order).
     """
     for name, n, want in (("width", width, samples.width), ("height", height, samples.height)):
@@ -446,13 +592,11 @@ def bake(solver, samples, width=None, height=None, chunk=1 << 20):
     if chunk < 1:
         raise ValueError(f"bake chunk must be >= 1, got {chunk}")
     image = np.zeros((samples.height * samples.width, 3), np.float32)
-    n = len(samples.texel)
-    for i in range(0, n, chunk):
-        j = min(i + chunk, n)
-        b = solver.radiosity_at(
-            np.ascontiguousarray(samples.face_id[i:j]), np.ascontiguousarray(samples.point[i:j])
-        )
-        image[samples.texel[i:j]] = b
+    if gather:
+        values = plan_values(*gather_plan(solver, samples, block, chunk=chunk))
+    else:
+        values = _solver_values(solver, samples, np.arange(len(samples.texel)), False, chunk)
+    image[samples.texel] = values
     return image.reshape(samples.height, samples.width, 3)
 
 

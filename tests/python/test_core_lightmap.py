@@ -358,7 +358,7 @@ def test_row_order_v0_is_row0(box):
     assert len(s.texel) == size * size and not s.conservative.any()
     np.testing.assert_allclose(s.point[:, 1], (s.row + 0.5) / size, atol=1e-12)
     np.testing.assert_allclose(s.point[:, 0], (s.col + 0.5) / size, atol=1e-12)
-    image = lightmap.bake(solver, s)
+    image = lightmap.bake(solver, s, block=1)
     bottom = solver.radiosity_at(ids[s.triangle[s.row == 0]], s.point[s.row == 0])
     np.testing.assert_array_equal(image[0], bottom.astype(np.float32))
 
@@ -408,14 +408,75 @@ def test_bake_equals_radiosity_at(cornell):
     size = 128
     uv, world, face_id = builders.atlas_triangles(quads, 2, size)
     s = lightmap.texel_samples(uv, world, face_id, size, size)
-    image = lightmap.bake(solver, s, size, size)
+    image = lightmap.bake(solver, s, size, size, block=1)
     assert image.shape == (size, size, 3) and image.dtype == np.float32
-    expect = solver.radiosity_at(s.face_id, s.point).astype(np.float32)
+    expect = solver.radiosity_at(s.face_id, s.point, gather=True).astype(np.float32)
     np.testing.assert_array_equal(image[s.row, s.col], expect)
+    smooth = lightmap.bake(solver, s, size, size, gather=False)
+    expect = solver.radiosity_at(s.face_id, s.point, gather=False).astype(np.float32)
+    np.testing.assert_array_equal(smooth[s.row, s.col], expect)
     assert not image[~s.mask].any()
     # Emission is included: the light face (17, 12, 4) is at least its emission.
     light = s.face_id == scene.mesh_range(2)["first_face"]  # mesh 2 is "light"
     assert light.any() and np.all(image[s.row[light], s.col[light]] >= [17, 12, 4])
+
+
+def test_gathered_bake_of_a_floor_under_a_square_light_is_rho_e_f():
+    # The floor [0, 1]^2 (rho 0.5) under a unit square emitter at height 0.5 (rho 0): it
+    # receives only the direct light, B = rho E F(x) with F by Lambert's formula. The
+    # adaptive plan gathers some texels (within 1e-4 of the analytic value: the gather is
+    # exact here but for the point's lift) and interpolates the others' reflected light,
+    # each within the plan's tolerance of its own value (measured 5.6e-3 of the largest).
+    scene = _hirad.Scene()
+    builders.add_rect(scene, (0, 0, 0), (0, 0, 1), (1, 0, 0), 0.5)  # normal +y
+    origin, u, v = (0, 0.5, 0), (1, 0, 0), (0, 0, 1)  # normal -y
+    builders.add_rect(scene, origin, u, v, 0.0, 1.0)
+    solver = builders.solve(scene, min_area=2e-3)
+    floor = np.array([[[0, 0, 0], [0, 0, 1], [1, 0, 1], [1, 0, 0]]], float)
+    uv, world, face_id = builders.atlas_triangles(floor, 2, 96, cols=1)
+    s = lightmap.texel_samples(uv, world, face_id, 96, 96)
+    plan, gathered, recon = lightmap.gather_plan(solver, s)
+    values = lightmap.plan_values(plan, gathered, recon)
+    exact = 0.5 * builders.lambert_ff(s.point, (0, 1, 0), builders.rect_corners(origin, u, v))
+    error = np.abs(values[:, 0] - exact) / exact
+    print(f"\nfloor: {len(plan.gathered)} of {len(s.texel)} texels gathered; relative error "
+          f"gathered {error[plan.gathered].max():.2e}, interpolated "
+          f"{error[plan.interpolated].max():.2e}")
+    assert len(plan.interpolated) > 0.6 * len(s.texel)
+    assert error[plan.gathered].max() < 1e-4
+    assert error[plan.interpolated].max() < lightmap.GATHER_TOLERANCE
+    np.testing.assert_array_equal(recon, 0.0)  # no emission on the floor
+    np.testing.assert_array_equal(values[:, 1], values[:, 0])
+
+
+def test_gather_plan_interpolates_within_a_face_and_matches_the_full_gather(box):
+    # The lit box's walls of 3 x 3 quads, one island a quad: an interpolated texel's
+    # corners lie on its own face, its weights are bilinear, and the image is within the
+    # plan's tolerance of gathering every texel (relative L2 measured 2.8e-3, with the
+    # per-texel gather's ray noise in it).
+    scene, walls, light, solver = box
+    quads, ids = [], []
+    for o, u, v, mesh in walls.values():
+        quads.append(rect_quads(o, u, v, 3))
+        ids.append(builders.mesh_faces(scene, mesh))
+    quads, ids = np.concatenate(quads), np.concatenate(ids)
+    uv, world, local = builders.atlas_triangles(quads, 1, 256, cols=8)
+    s = lightmap.texel_samples(uv, world, ids[local], 256, 256)
+    plan, gathered, recon = lightmap.gather_plan(solver, s)
+    face = s.face_id[plan.gathered]
+    assert np.all(face[plan.corners] == s.face_id[plan.interpolated, None])
+    np.testing.assert_allclose(plan.weights.sum(axis=1), 1.0, rtol=1e-12)
+    assert plan.weights.min() >= 0
+    assert len(np.intersect1d(plan.gathered, plan.interpolated)) == 0
+    assert len(plan.gathered) + len(plan.interpolated) == len(s.texel)
+    values = lightmap.plan_values(plan, gathered, recon)
+    every = solver.radiosity_at(s.face_id, s.point, gather=True)
+    np.testing.assert_array_equal(values[plan.gathered], every[plan.gathered])
+    l2 = np.sqrt(((values - every) ** 2).sum() / (every ** 2).sum())
+    print(f"\nbox: {len(plan.gathered) / len(s.texel):.1%} gathered, rel. L2 to every texel "
+          f"gathered {l2:.2e}")
+    assert l2 < 0.5 * lightmap.GATHER_TOLERANCE
+    assert len(plan.gathered) < 0.6 * len(s.texel)
 
 
 def test_bake_box_of_quads(box):
@@ -427,8 +488,11 @@ def test_bake_box_of_quads(box):
     quads, ids = np.concatenate(quads), np.concatenate(ids)
     uv, world, local = builders.atlas_triangles(quads, 1, 200, cols=8)
     s = lightmap.texel_samples(uv, world, ids[local], 200, 200)
-    image = lightmap.bake(solver, s)
-    np.testing.assert_array_equal(image[s.mask], solver.radiosity_at(s.face_id, s.point)
+    # The smooth reconstruction: its spread bounds the quadrature error below (the gather's
+    # ray noise would not).
+    image = lightmap.bake(solver, s, gather=False)
+    np.testing.assert_array_equal(image[s.mask], solver.radiosity_at(s.face_id, s.point,
+                                                                      gather=False)
                                   .astype(np.float32))
     # Per quad, the mean over its centre texels (a uniform grid on its island, an affine image
     # of the quad) is a quadrature of the mean radiance over the quad: it matches a 100 x 100
@@ -440,7 +504,8 @@ def test_bake_box_of_quads(box):
         sel = ~s.conservative & (s.face_id == ids[k])
         v = image[s.row[sel], s.col[sel]].astype(np.float64)
         q = quads[k]
-        fine = solver.radiosity_at(ids[k], q[0] + a * (q[1] - q[0]) + b * (q[3] - q[0]))
+        fine = solver.radiosity_at(ids[k], q[0] + a * (q[1] - q[0]) + b * (q[3] - q[0]),
+                                   gather=False)
         island = uv[local == k] * 200
         perimeter = 2 * (np.ptp(island[..., 0]) + np.ptp(island[..., 1]))
         bound = np.ptp(fine, axis=0) * (perimeter + 1) / sel.sum() + 1e-7
@@ -500,7 +565,8 @@ def test_seam_between_two_islands_of_one_face(box):
     """The floor quad's two triangles on two UV islands: along the seam (its diagonal) the
     texels of both islands, and bilinear lookups after dilation, give the solver's radiance
     at the seam within L * (distance of the samples from the seam), L the radiance's largest
-    slope on the floor (measured by finite differences of radiosity_at)."""
+    slope on the floor (measured by finite differences of radiosity_at). The smooth
+    reconstruction (gather=False) throughout: the gather's ray noise has no slope bound."""
     scene, walls, light, solver = box
     o, u, v, mesh = walls["floor"]
     floor = rect_quads(o, u, v, 3)[4]  # the middle floor quad, under the light
@@ -511,14 +577,14 @@ def test_seam_between_two_islands_of_one_face(box):
     uv = np.stack([0.05 + 0.4 * param[ta], [0.55, 0.05] + 0.4 * param[tb]])
     world = np.stack([floor[ta], floor[tb]])
     s = lightmap.texel_samples(uv, world, [face, face], size, size)
-    image = lightmap.bake(solver, s)
+    image = lightmap.bake(solver, s, gather=False)
     texel_world = np.linalg.norm(floor[1] - floor[0]) / (0.4 * size)  # world units per texel
 
     # Largest slope of the radiance on the face (the reconstruction is piecewise linear).
     g = np.linspace(0, 1, 201)
     a, b = np.meshgrid(g, g, indexing="ij")
     pts = (floor[0] + a[..., None] * (floor[1] - floor[0]) + b[..., None] * (floor[3] - floor[0]))
-    rad = solver.radiosity_at(face, pts.reshape(-1, 3)).reshape(201, 201, 3)
+    rad = solver.radiosity_at(face, pts.reshape(-1, 3), gather=False).reshape(201, 201, 3)
     step = np.linalg.norm(floor[1] - floor[0]) / 200
     slope = max(np.abs(np.diff(rad, axis=0)).max(), np.abs(np.diff(rad, axis=1)).max()) / step
     lipschitz = 1.5 * np.sqrt(2) * slope  # |grad| <= sqrt(2) x the largest axis slope
@@ -537,14 +603,14 @@ def test_seam_between_two_islands_of_one_face(box):
     near_seam = np.abs(off[:, 0] - off[:, 1]) / np.sqrt(2) < 1.5
     assert near_seam[island_b].sum() > 40 and near_seam[~island_b].sum() > 40
     assert dist[near_seam].max() <= (1.5 + np.sqrt(0.5)) * texel_world + 1e-12
-    truth = solver.radiosity_at(face, proj[near_seam])
+    truth = solver.radiosity_at(face, proj[near_seam], gather=False)
     err = np.abs(image[s.row[near_seam], s.col[near_seam]] - truth).max(axis=1)
     assert np.all(err <= lipschitz * dist[near_seam] + f32)
 
     # Bilinear lookups at seam points on both islands, with and without margins.
     k = np.linspace(0.05, 0.95, 60)
     seam_world = seam0 + k[:, None] * d
-    truth = solver.radiosity_at(face, seam_world)
+    truth = solver.radiosity_at(face, seam_world, gather=False)
     uva = np.column_stack([0.05 + 0.4 * k, 0.05 + 0.4 * k])
     uvb = uva + [0.5, 0.0]
     bound = lipschitz * 3 * np.sqrt(2) * texel_world + f32  # footprint within 3 sqrt2 texels
