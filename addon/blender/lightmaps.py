@@ -65,7 +65,8 @@ class LightmapOptions:
 
     resolution: texels per side when neither the object nor the texel density sets one.
     texel_density: texels per scene unit of length for objects whose resolution is 0
-        (0 = use `resolution`). margin: dilation rings in texels. uv_map: the scene-wide UV
+        (0 = use `resolution`). margin: dilation rings in texels. gather: 'ADAPTIVE',
+    'EVERY_TEXEL' or 'OFF' (core.lightmap.GATHER_MODES). uv_map: the scene-wide UV
         map name ('' = `hirad_lightmap`). output_dir: folder of the files ('//' = next to
         the .blend). save_exr / save_png: which files to write; exposure: PNG exposure in stops.
     """
@@ -73,6 +74,7 @@ class LightmapOptions:
     resolution: int = 256
     texel_density: float = 0.0
     margin: int = 4
+    gather: str = "ADAPTIVE"
     uv_map: str = ""
     output_dir: str = "//hirad/"
     save_exr: bool = True
@@ -87,6 +89,9 @@ class LightmapOptions:
             raise ValueError(f"texel density must be >= 0, got {self.texel_density}")
         if self.margin < 0:
             raise ValueError(f"lightmap margin must be >= 0, got {self.margin}")
+        if self.gather not in core_lightmap.GATHER_MODES:
+            raise ValueError(f"lightmap final gather must be one of "
+                             f"{sorted(core_lightmap.GATHER_MODES)}, got {self.gather!r}")
         if not np.isfinite(self.exposure):
             raise ValueError(f"PNG exposure must be finite, got {self.exposure}")
 
@@ -523,7 +528,8 @@ def _bake_object(result, chunk, offsets, obj, evaluated, uv_name, options, out_d
     size = lightmap_resolution(obj, options, core_lightmap.surface_area(world), uv_coverage(uv))
     try:
         rgb, _filled, samples = core_lightmap.bake_lightmap(result.solver, uv, world, face_id,
-                                                            size, size, options.margin)
+                                                            size, size, options.margin,
+                                                            options.gather)
     except ValueError as error:  # NaN or far out-of-range UVs: the core names the triangle
         raise LightmapError(f"object '{name}': UV map '{uv_name}': {error}") from error
     if samples.overlapping:

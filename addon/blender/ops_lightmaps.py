@@ -21,6 +21,7 @@ def lightmap_options(props) -> lightmaps.LightmapOptions:
         resolution=int(props.lightmap_resolution),
         texel_density=float(props.lightmap_texel_density),
         margin=int(props.lightmap_margin),
+        gather=str(props.lightmap_gather),
         uv_map=str(props.lightmap_uv_map),
         output_dir=str(props.lightmap_output_dir),
         save_exr=bool(props.lightmap_save_exr),

@@ -207,6 +207,7 @@ class LightmapWriter:
         self.warnings: List[str] = []
         self._samples: Dict[str, object] = {}
         self._samples_of = None
+        self._prepared_maps: Dict[str, tuple] = {}  # name -> ((solver, samples) ids, map)
         self._scratch: Dict[int, object] = {}
         self._scene = bpy.data.scenes.new("hirad_sequence_output")
         self._setup_output_scene()
@@ -266,33 +267,32 @@ class LightmapWriter:
                                                  lightmaps.uv_coverage(uv))
             item[3] = size
             samples = core_lightmap.texel_samples(uv, world, face_id, size, size)
-            first = {}  # face -> index of its first texel (the face's probe point)
-            for index, face in enumerate(samples.face_id.tolist()):
-                first.setdefault(face, index)
             self._samples[name] = (samples, core_sequence.DilationPlan(samples.mask,
-                                                                       self.options.margin),
-                                   first)
-        # Faces of zero reflectance reflect nothing: without a light on them their radiance
-        # is their emission at every point, so one probe per face gives all their texels.
-        self._black = ~(exported.reflectance > 0.0).any(axis=1)
+                                                                       self.options.margin))
         self._samples_of = exported
         return self._samples
 
-    def _sample(self, solver, samples, first, constant) -> np.ndarray:
-        """(N, 3) radiance of the samples: radiosity_at, with one probe per constant face."""
-        face_id = samples.face_id
-        fixed = constant[face_id]
-        values = np.empty((len(face_id), 3))
-        varying = ~fixed
-        if varying.any():
-            values[varying] = solver.radiosity_at(np.ascontiguousarray(face_id[varying]),
-                                                  np.ascontiguousarray(samples.point[varying]))
-        if fixed.any():
-            faces = np.unique(face_id[fixed])
-            probes = np.array([first[int(f)] for f in faces], np.int64)
-            probed = solver.radiosity_at(faces, np.ascontiguousarray(samples.point[probes]))
-            values[fixed] = probed[np.searchsorted(faces, face_id[fixed])]
-        return values
+    def _prepared(self, solver, name, samples) -> core_lightmap.PreparedLightmap:
+        """The object's texels as a PreparedLightmap of this solver (made on first use, and
+        again for a new solver or new texels): each frame's values are then a refresh of its
+        gathered texels by a sparse product, not a new gather."""
+        key = (id(solver), id(samples))
+        prepared = self._prepared_maps.get(name)
+        if prepared is None or prepared[0] != key:
+            block = core_lightmap.GATHER_MODES[self.options.gather]["block"]
+            prepared = (key, core_lightmap.PreparedLightmap(solver, samples, block))
+            self._prepared_maps[name] = prepared
+        return prepared[1]
+
+    def follow(self, frame: int, solver, exported) -> None:
+        """Brings the objects' prepared lightmaps to this frame's solution (every frame of
+        the plan, written or not: a chunk then refreshes them through the same solutions
+        as a single run, and writes the same numbers)."""
+        if self.options.gather == "OFF":
+            return
+        for _chunk, name, _uv_name, _size in self.objects:
+            samples, _plan = self._texels(exported)[name]
+            self._prepared(solver, name, samples).refresh()
 
     def _scratch_image(self, size: int):
         image = self._scratch.get(size)
@@ -305,15 +305,16 @@ class LightmapWriter:
     def write(self, frame: int, solver, exported) -> List[str]:
         files = []
         texels = self._texels(exported)
-        constant = self._black.copy()
-        for light in solver.lights():
-            constant[int(light["face"])] = False
         for chunk, name, uv_name, size in self.objects:
-            samples, plan, first = texels[name]
+            samples, plan = texels[name]
             size = samples.width
             t0 = time.perf_counter()
             rgb = np.zeros((size * size, 3), np.float32)
-            rgb[samples.texel] = self._sample(solver, samples, first, constant)
+            if self.options.gather == "OFF":
+                rgb[samples.texel] = core_lightmap.bake(solver, samples, gather=False)[
+                    samples.row, samples.col]
+            else:
+                rgb[samples.texel] = self._prepared(solver, name, samples).values()
             t1 = time.perf_counter()
             rgb = plan.apply(rgb.reshape(size, size, 3))
             t2 = time.perf_counter()
@@ -333,6 +334,7 @@ class LightmapWriter:
         return files
 
     def close(self):
+        self._prepared_maps.clear()
         for image in self._scratch.values():
             bpy.data.images.remove(image)
         self._scratch.clear()
@@ -571,7 +573,7 @@ class SequenceBake:
         else:
             self.writer = VertexColorWriter(self.out_dir, frames)
         self.runner = core_sequence.SequenceRunner(self.reader, self._make_solver, self._write,
-                                                   self.method)
+                                                   self.method, self._follow)
         self.files: List[str] = []
         self.warnings: List[str] = []
         self.cancel_requested = False  # the modal operator stops before the next frame
@@ -599,6 +601,11 @@ class SequenceBake:
 
     def _write(self, frame, solver):
         return self.writer.write(frame, solver, self.reader.exported)
+
+    def _follow(self, frame, solver):
+        follow = getattr(self.writer, "follow", None)
+        if follow is not None:
+            follow(frame, solver, self.reader.exported)
 
     def frames(self):
         """Yields (done, total, FrameRecord) after each planned frame."""

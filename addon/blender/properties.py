@@ -181,6 +181,16 @@ class HiRadSceneProperties(bpy.types.PropertyGroup):
                                           "the Lightmap Resolution")
     lightmap_margin: IntProperty(name="Margin", default=4, min=0, max=64,
                                  description="Seam dilation in texels")
+    lightmap_gather: EnumProperty(
+        name="Final Gather", default="ADAPTIVE",
+        items=[("ADAPTIVE", "Adaptive", "Gather the light at the texels where it varies "
+                "(corners of blocks of 8, split down where interpolation would miss a "
+                "shadow or a light's edge) and interpolate it between them"),
+               ("EVERY_TEXEL", "Every Texel", "Gather the light at every texel: slowest"),
+               ("OFF", "Off", "The elements' smooth reconstruction: fastest, further from "
+                "the true light")],
+        description="How the lightmaps read the light: the final gather recomputes it at "
+        "each point from the point itself (its own form factors and shadow rays)")
     lightmap_uv_map: StringProperty(name="UV Map", default="",
                                     description="UV map for lightmaps; empty means "
                                     "hirad_lightmap (made with Lightmap Pack if absent)")

@@ -84,8 +84,8 @@ class VIEW3D_PT_hirad_lightmaps(HiRadPanel, bpy.types.Panel):
         layout.use_property_split = True
         props = context.scene.hirad
         for name in ("lightmap_resolution", "lightmap_texel_density", "lightmap_margin",
-                     "lightmap_uv_map", "lightmap_output_dir", "lightmap_save_exr",
-                     "lightmap_save_png"):
+                     "lightmap_gather", "lightmap_uv_map", "lightmap_output_dir",
+                     "lightmap_save_exr", "lightmap_save_png"):
             layout.prop(props, name)
         row = layout.row()
         row.enabled = props.lightmap_save_png

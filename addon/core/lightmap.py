@@ -443,6 +443,11 @@ def texel_samples(uv, world, face_id, width, height):
 GATHER_BLOCK = 8
 GATHER_TOLERANCE = 0.02
 
+# The add-on's Final Gather setting -> bake's arguments.
+GATHER_MODES = {"ADAPTIVE": {"gather": True, "block": GATHER_BLOCK},
+                "EVERY_TEXEL": {"gather": True, "block": 1},
+                "OFF": {"gather": False}}
+
 
 @dataclass(frozen=True)
 class GatherPlan:
@@ -499,12 +504,18 @@ def _block_points(samples, index_of, index, block):
     return points, dc, dr
 
 
-def gather_plan(solver, samples, block=GATHER_BLOCK, tolerance=GATHER_TOLERANCE, chunk=1 << 20):
+def gather_plan(solver, samples, block=GATHER_BLOCK, tolerance=GATHER_TOLERANCE, chunk=1 << 20,
+                gather=None):
     """(GatherPlan, (G, 3) gathered radiance, (N, 3) emission) for the samples, by the
     adaptive scheme above from blocks of `block` texels (a power of two; 1 gathers every
-    texel)."""
+    texel). gather(index) -> (len(index), 3) gives the radiance of the samples `index`
+    (default: radiosity_at with gather=True, in chunks of `chunk` points); it is called once
+    per level, with samples it was not given before."""
     if block < 1 or block & (block - 1):
         raise ValueError(f"gather block must be a power of two >= 1, got {block}")
+    if gather is None:
+        def gather(index):
+            return _solver_values(solver, samples, index, True, chunk)
     n = len(samples.texel)
     emission = solver.emission_at(np.ascontiguousarray(samples.face_id),
                                   np.ascontiguousarray(samples.point))
@@ -522,7 +533,7 @@ def gather_plan(solver, samples, block=GATHER_BLOCK, tolerance=GATHER_TOLERANCE,
         whole = np.all(points >= 0, axis=1) & ~at_corner
         need = np.unique(np.concatenate([points[whole].ravel(), open_[at_corner]]))
         need = need[~done[need]]
-        values[need] = _solver_values(solver, samples, need, True, chunk)
+        values[need] = gather(need)
         done[need] = True
         cand = np.flatnonzero(whole)
         reflected = values[points[cand]] - emission[points[cand]]  # (C, 9, 3)
@@ -543,7 +554,7 @@ def gather_plan(solver, samples, block=GATHER_BLOCK, tolerance=GATHER_TOLERANCE,
         open_ = open_[left]
         open_ = open_[~done[open_]]
         size //= 2
-    values[open_] = _solver_values(solver, samples, open_, True, chunk)
+    values[open_] = gather(open_)
     done[open_] = True
     gathered = np.flatnonzero(done)
     position = np.full(n, -1, np.int64)
@@ -570,6 +581,49 @@ def plan_values(plan, gathered_values, emission):
     reflected = gathered_values - emission[plan.gathered]
     out[plan.interpolated] += np.einsum("ik,ikc->ic", plan.weights, reflected[plan.corners])
     return out
+
+
+class PreparedLightmap:
+    """A lightmap's texel values kept current across light updates (sequences, previews):
+    gather_plan's gathered texels as prepared samples (solver.sample_points, refreshed by a
+    sparse product), the others interpolated from them as gather_plan decided when this was
+    made. values() equals bake's texels for the solution it was made on (to float rounding)
+    and follows the solver's updates after."""
+
+    def __init__(self, solver, samples, block=GATHER_BLOCK, tolerance=GATHER_TOLERANCE):
+        self.solver = solver
+        self.samples = samples
+        self.prepared = []  # (sample indices, SamplePoints) per gather_plan level
+
+        def gather(index):
+            points = solver.sample_points(np.ascontiguousarray(samples.face_id[index]),
+                                          np.ascontiguousarray(samples.point[index]))
+            self.prepared.append((index, points))
+            return points.radiance()
+
+        self.plan, _, _ = gather_plan(solver, samples, block, tolerance, gather=gather)
+        self._order = np.argsort(np.concatenate([i for i, _ in self.prepared]))
+        self.gathered = np.concatenate([i for i, _ in self.prepared])[self._order]
+        assert np.array_equal(self.gathered, self.plan.gathered)
+
+    def refresh(self):
+        """Brings the prepared samples to the solver's current solution."""
+        for _, points in self.prepared:
+            points.radiance()
+
+    def values(self):
+        """(N, 3) radiance of the samples for the solver's current solution."""
+        gathered = np.concatenate([p.radiance() for _, p in self.prepared])[self._order]
+        emission = self.solver.emission_at(np.ascontiguousarray(self.samples.face_id),
+                                           np.ascontiguousarray(self.samples.point))
+        return plan_values(self.plan, gathered, emission)
+
+    def stats(self):
+        """Dict: texels, gathered (prepared samples), bytes they hold, last refresh seconds."""
+        parts = [p.stats() for _, p in self.prepared]
+        return {"texels": len(self.samples.texel), "gathered": len(self.plan.gathered),
+                "bytes": sum(p["bytes"] for p in parts),
+                "refresh_seconds": sum(p["refresh_seconds"] for p in parts)}
 
 
 def bake(solver, samples, width=None, height=None, chunk=1 << 20, gather=True,
@@ -749,10 +803,11 @@ def lightmap_size(area, texels_per_unit, power_of_two=True, fill=1.0, min_size=1
     return int(min(max(side, min_size), max_size))
 
 
-def bake_lightmap(solver, uv, world, face_id, width, height, margin_px=4):
-    """texel_samples, bake and dilate in one call. Returns (image (H, W, 3) float32 linear
-    radiance, filled (H, W) bool after dilation, samples TexelSamples)."""
+def bake_lightmap(solver, uv, world, face_id, width, height, margin_px=4, gather="ADAPTIVE"):
+    """texel_samples, bake and dilate in one call; gather: one of GATHER_MODES. Returns
+    (image (H, W, 3) float32 linear radiance, filled (H, W) bool after dilation, samples
+    TexelSamples)."""
     samples = texel_samples(uv, world, face_id, width, height)
-    image = bake(solver, samples)
+    image = bake(solver, samples, **GATHER_MODES[gather])
     image, filled = dilate(image, samples.mask, margin_px)
     return image, filled, samples

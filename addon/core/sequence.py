@@ -259,17 +259,22 @@ class SequenceRunner:
     make_solver(inputs) -> an unsolved _hirad.Solver of the frame's geometry (payload).
     write_frame(frame, solver) -> list of files written (only for PlannedFrame.write).
     method: 'ar', 'fe' or 'naive' (naive: a full re-solve at every frame, the reference).
+    follow_frame(frame, solver), if given: called after every frame's update, written or
+        not (what a writer keeps across frames, e.g. prepared samples, then goes through
+        the same states in a chunk as in a single run).
     """
 
     def __init__(self, read_frame: Callable[[int], FrameInputs],
                  make_solver: Callable[[FrameInputs], Any],
-                 write_frame: Callable[[int, Any], List[str]], method: str = "ar"):
+                 write_frame: Callable[[int, Any], List[str]], method: str = "ar",
+                 follow_frame: Optional[Callable[[int, Any], None]] = None):
         method = str(method).lower()
         if method not in METHODS:
             raise SequenceError(f"sequence method must be one of {METHODS}, got {method!r}")
         self.read_frame = read_frame
         self.make_solver = make_solver
         self.write_frame = write_frame
+        self.follow_frame = follow_frame
         self.method = method
         self.solver = None
         self.sync: Optional[LightSync] = None
@@ -302,6 +307,8 @@ class SequenceRunner:
         self._unlit = self._unlit and not (inputs.base_emits or len(self.sync))
         if self.solver.stats()["input_faces"] == 0:  # lightsync's "never solved"
             self.solver.solve()  # no light at this frame: the base lighting alone
+        if self.follow_frame is not None:
+            self.follow_frame(planned.frame, self.solver)
         t2 = time.perf_counter()
         files = self.write_frame(planned.frame, self.solver) if planned.write else []
         t3 = time.perf_counter()

@@ -97,6 +97,16 @@ Rgb lightsCorrection(const SolverState& st,
 
 }  // namespace
 
+Vec3 gatherPointOn(const Element& leaf, const Vec3& p) {
+    // A hair inside the leaf: on a face's edge where another surface meets it
+    // (a room's floor and wall), that surface is seen edge-on and half the
+    // hemisphere lies behind it; the point takes the limit from inside its
+    // face instead, as a texel or vertex means.
+    constexpr double kInside = 1e-6;
+    const Vec3 x = closestPointOn(leaf, p);
+    return x + kInside * (leaf.centroid - x);
+}
+
 Element gatherPointElement(const SolverState& st, const Element& leaf, const Vec3& x) {
     // The point as an element of no size, lifted off its surface by the
     // shadow rays' offset: the patches in its own plane (its own root, and
@@ -112,13 +122,13 @@ Element gatherPointElement(const SolverState& st, const Element& leaf, const Vec
 double gatherVisibility(const SolverState& st, const LightSampling& sampling, const Element& at,
                         int li, const Link& l, int rays, std::uint64_t key, RayCounter& counter) {
     if (rays <= 0) return 1;
-    // A link that the solve's rays found wholly open or wholly blocked is so
-    // from every point of its receiver (the rays spread over both ends): the
-    // point's rays go to the links in part blocked only, the shadows' edges.
-    const double linkVisibility = l.visibility;
-    if (st.settings.visibilityRays > 0 && (linkVisibility == 0 || linkVisibility == 1)) {
-        return linkVisibility;
-    }
+    // A link that the solve's rays found wholly open is open from every point
+    // of its receiver (the rays spread over both ends): the point's rays go to
+    // the links in part or wholly blocked only. Not the wholly blocked ones:
+    // their 0 also stands for "no pair of the link's samples faced", and the
+    // rays of elements that touch can all end inside the other (a furnace
+    // room's edges lost half their light).
+    if (st.settings.visibilityRays > 0 && float(l.visibility) == 1.0f) return 1;
     const int source = l.source;
     SplitMix64 rng = linkRng(st.settings.seed ^ key, kGatherSalt, li, source);
     const double visibility =

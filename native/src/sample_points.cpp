@@ -191,9 +191,10 @@ void gatherSample(const RefreshContext& c, SampleRecord& s, RayCounter& counter)
     s.lights.clear();
     s.leaf = -1;
     s.maxElement = -1;
-    if (st.faceNumRoots[s.face] == 0) return;
+    // A face without patches, or one that reflects nothing, has its emission alone.
+    if (st.faceNumRoots[s.face] == 0 || !(st.scene.reflectance(s.face).maxCoeff() > 0)) return;
     s.leaf = c.impl.reconstruction->locateLeaf(s.face, s.point);
-    s.x = closestPointOn(st.elements[s.leaf], s.point);
+    s.x = gatherPointOn(st.elements[s.leaf], s.point);
     s.key = gatherPointKey(s.face, s.x);
     s.maxElement = s.leaf;
     const Element at = gatherPointElement(st, st.elements[s.leaf], s.x);

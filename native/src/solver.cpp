@@ -751,9 +751,11 @@ namespace {
 Rgb gatherPoint(const SolverState& st, const Reconstruction& recon,
                 const std::vector<std::vector<const LightRecord*>>& lightsOn,
                 const LightSampling& sampling, int f, const Vec3& p, int rays) {
-    if (st.faceNumRoots[f] == 0) return emissionAt(st, lightsOn, f, p);
+    if (st.faceNumRoots[f] == 0 || !(st.scene.reflectance(f).maxCoeff() > 0)) {
+        return emissionAt(st, lightsOn, f, p);
+    }
     const int li = recon.locateLeaf(f, p);
-    const Vec3 x = closestPointOn(st.elements[li], p);
+    const Vec3 x = gatherPointOn(st.elements[li], p);
     return emissionAt(st, lightsOn, f, x) +
            st.scene.reflectance(f) *
                gatheredAt(st, sampling, lightsOn, li, x, rays, gatherPointKey(f, x));

@@ -340,11 +340,13 @@ Rgb gatheredAt(const SolverState& s, const LightSampling& sampling,
                int rays, std::uint64_t key);
 
 // final_gather.cpp: the pieces of gatheredAt that prepared samples
-// (sample_points.cpp) share. The point x on leaf `leaf` as the element of
+// (sample_points.cpp) share. Where the gather evaluates point p of leaf
+// `leaf` (on it, a hair inside); the point x on the leaf as the element of
 // no size that gathers; the visibility of link l from it (by `rays` shadow
 // rays to its source where the link is partly blocked; 1 when none can be
 // cast); the form factor from it to the part of
 // element `source` that a light covers, weighted by the coverage.
+Vec3 gatherPointOn(const Element& leaf, const Vec3& p);
 Element gatherPointElement(const SolverState& s, const Element& leaf, const Vec3& x);
 double gatherVisibility(const SolverState& s, const LightSampling& sampling, const Element& at,
                         int li, const Link& l, int rays, std::uint64_t key, RayCounter& counter);

@@ -70,9 +70,10 @@ def test_area_light_matches_cycles(shape, size, size_y, rotation):
     print(f"{shape}: relative L2 (Cycles vs rho L F) = {rel:.4%}")
     assert rel < 0.01
 
-    # HiRad's own solution at the same points (corner values of the baked attribute). Its
-    # error is discretisation, falling with bf_epsilon: measured (SQUARE / RECTANGLE / DISK)
-    # 2.8 / 2.8 / 5.3% at 1e-4 and 1.4 / 2.2 / 2.4% at 1e-5 (6.6% at 1e-3 for the SQUARE).
+    # HiRad's own solution at the same points (corner values of the baked attribute): the
+    # bake gathers at each corner, so the direct light is the point form factor's whatever
+    # the mesh, and HiRad agrees with Cycles to Cycles' noise at both bf_epsilon (measured
+    # 0.05%; the elements' own values were 2.8 / 2.8 / 5.3% off at 1e-4).
     loop_vertex = np.array([loop.vertex_index for loop in plane.data.loops])
     errors = []
     for epsilon in (1e-4, 1e-5):
@@ -85,7 +86,7 @@ def test_area_light_matches_cycles(shape, size, size_y, rotation):
                       / np.linalg.norm(cycles[loop_vertex]))
         print(f"{shape}: bf_epsilon {epsilon}: relative L2 (HiRad vs Cycles) = "
               f"{errors[-1]:.4%}, {SESSION.result.stats['elements']} elements")
-    assert errors[1] < errors[0] and errors[1] < 0.03
+    assert max(errors) < 0.005
 
 
 def test_radiance_formula_against_the_power():

@@ -61,7 +61,8 @@ def expected_lightmap(obj, uv_name, size, margin, result):
     """(image (H, W, 3), covered (H, W) bool) by core.lightmap on the test's own arrays."""
     uv, world, face_id = own_triangles(obj, uv_name, result)
     image, _, samples = core_lightmap.bake_lightmap(result.solver, uv, world, face_id, size,
-                                                    size, margin)
+                                                    size, margin,
+                                                    bpy.context.scene.hirad.lightmap_gather)
     return image, samples.mask
 
 
@@ -165,12 +166,14 @@ def centre_inside(polygon_uv, size):
 def test_texels_equal_radiosity_at_the_texel_world_points(tmp_path):
     """Texels recomputed by inverting the UV -> world map: a texel centre inside a polygon's
     UV image maps to the same barycentric point of its world corners (the quads here are
-    parallelograms in both, so the map is affine on each)."""
+    parallelograms in both, so the map is affine on each). Read off the smooth
+    reconstruction (Final Gather off), continuous in the point, so the recomputed points
+    give the same values; the final gather's rays are jittered by the points' bits."""
     room = scenes.lamp_room()
     panel = scenes.tilted_panel()
     for obj in (room, panel):
         obj.hirad.lightmap_resolution = 128
-    solve_and_bake(tmp_path, lightmap_margin=3)
+    solve_and_bake(tmp_path, lightmap_margin=3, lightmap_gather="OFF")
     result = SESSION.result
     for obj in (room, panel):
         mesh = obj.data
@@ -191,7 +194,7 @@ def test_texels_equal_radiosity_at_the_texel_world_points(tmp_path):
             faces.append(ids[polygon.index])
             points.append(weights @ corners[[0, k, k + 1]])
         assert len(rows) >= 0.9 * len(mesh.polygons)
-        expected = result.solver.radiosity_at(np.array(faces), np.array(points))
+        expected = result.solver.radiosity_at(np.array(faces), np.array(points), gather=False)
         pixels = scenes.image_rgba(hirad_image(obj.name))
         assert (expected > 0).all()
         np.testing.assert_allclose(pixels[rows, cols, :3], expected, rtol=1e-5, atol=1e-7)

@@ -102,7 +102,10 @@ def test_mirrored_object_paints_the_mirrored_place():
         x = 2.0 if mirrored else 0.0
         yz = np.array([[0.2, 0.3], [0.75, 1.0], [1.3, 1.7], [0.4, 1.9]])
         points = np.column_stack([np.full(len(yz), x), yz])
-        results.append(result.solver.radiosity_at(np.full(len(yz), face), points))
+        # The element solution (gather=False): the final gather's shadow-ray jitter is
+        # seeded by the points' bits, which mirroring changes.
+        results.append(result.solver.radiosity_at(np.full(len(yz), face), points,
+                                                  gather=False))
     plain, mirror = results
     print("mirrored against plain:", np.abs(mirror / plain - 1).max())
     # The gradient is there: RAMP x y / 1.5 of emission, from 0.13 RAMP at y = 0.2 to 0.87

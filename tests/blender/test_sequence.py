@@ -16,6 +16,7 @@ import pytest
 from hirad.blender import lightmaps, ops_sequence, paint_read
 from hirad.core import scene_data
 from hirad.core.lightmap import srgb_decode
+from hirad.core import lightmap as core_lightmap
 from hirad.core import sequence as core_sequence
 
 import scenes
@@ -586,17 +587,20 @@ def test_undo_gives_back_the_materials_and_keeps_the_files(tmp_path):
 
 
 def test_files_hold_the_solvers_radiance(tmp_path):
-    # float32 files hold radiosity_at at every sampled texel exactly (no colour transform on
-    # the way: save_render under the Standard view); half-float files hold it to half's
-    # precision (2^-11 relative).
+    # float32 files hold the writer's texel values exactly (no colour transform on the way:
+    # save_render under the Standard view): its prepared lightmap, which on the run's first
+    # frame is a lightmap bake of that solution (to float rounding); half-float files hold
+    # them to half's precision (2^-11 relative).
     animated_room()
     run = ops_sequence.SequenceBake(bpy.context, core_sequence.FrameRange(2, 2), "fe",
                                     "LIGHTMAPS", str(tmp_path / "f32"), half_float=False)
     for _ in run.frames():
         solver, exported = run.runner.solver, run.reader.exported
         samples = run.writer._texels(exported)["Room"][0]
-        want = solver.radiosity_at(samples.face_id, samples.point).astype(np.float32)
+        want = run.writer._prepared(solver, "Room", samples).values().astype(np.float32)
+        baked = core_lightmap.bake(solver, samples)[samples.row, samples.col]
     run.finish()
+    np.testing.assert_allclose(want, baked, rtol=1e-5, atol=1e-7 * baked.max())
     full = exr_rgb(core_sequence.frame_path(str(tmp_path / "f32"), "Room", 2, "exr"))
     np.testing.assert_array_equal(full.reshape(-1, 3)[samples.texel], want)
     bake(tmp_path / "f16", method="FE", frame_start=2, frame_end=2)
