@@ -147,39 +147,48 @@ def face_grid_points(exported, n=8):
 class ProbeGrid:
     """Probe vertices over the faces of a solve, baked by Cycles (see the module docstring).
 
-    result: the add-on's SolveResult (session.SESSION.result); n: grid cuts per face side.
+    result: the add-on's SolveResult (session.SESSION.result); n: grid cuts per face side,
+        one for all faces or (F,) one per exported face (grid_cuts: by the face's size).
     uv_map: name of a UV map to carry over (interpolated like the positions) from the objects
         that have it, so materials that read it (a mask's Image Texture) work on the probe.
+    color: name of a color attribute to carry over alike (a POINT FLOAT_COLOR attribute of
+        the probe), so materials that read it (painted `hirad_emit`) work on the probe.
     keep: objects that stay visible to Cycles while it bakes (e.g. add_painted_lights'
-        stencil copies); every other mesh but the probe is hidden.
+        stencil copies, or an opening that must cast no shadow); every other mesh but the
+        probe is hidden. The faces of a kept object the solution has get no probe points.
     After construction: obj (the probe mesh object, linked to the scene), face_id (P,) int64
     solver face of each vertex, points (P, 3) world (scene units), interior (P,) bool,
     weight (P,) float: the face's area / its interior vertex count on interior vertices, 0
     on border ones (area-weighted sums over the surfaces), uv (P, 2) (zeros without uv_map).
     """
 
-    def __init__(self, result, n=8, name="hirad_probe", uv_map="", keep=()):
+    def __init__(self, result, n=8, name="hirad_probe", uv_map="", keep=(), color=""):
         from hirad.core import scene_data
 
         exported = result.exported
         offsets = exported.corner_offsets
         areas = scene_data.face_areas(exported.vertices, exported.face_sizes,
                                       exported.face_indices)
+        kept = {obj.name for obj in keep}
+        cuts = np.broadcast_to(np.asarray(n, np.int64), (exported.num_faces,))
         vertices, uvs, faces, face_ids, border, material_of_face = [], [], [], [], [], []
+        colors = []
         materials = []
         for face in range(exported.num_faces):
             chunk = int(exported.face_chunk[face])
             source = exported.sources[chunk]
-            if source.kind == "AREA_LIGHT" or areas[face] <= 0.0:
+            if source.kind == "AREA_LIGHT" or areas[face] <= 0.0 or source.name in kept:
                 continue  # Blender lights stay lights; degenerate faces hold no point
             c0, c1 = offsets[face], offsets[face + 1]
-            corners = np.zeros((c1 - c0, 5))
+            corners = np.zeros((c1 - c0, 8))
             corners[:, :3] = exported.vertices[exported.face_indices[c0:c1]]
-            corners[:, 3:] = _corner_uvs(source, exported.corner_loop[c0:c1], uv_map)
-            points, quads, edge = _face_grid(corners, n)
+            corners[:, 3:5] = _corner_uvs(source, exported.corner_loop[c0:c1], uv_map)
+            corners[:, 5:] = _corner_colors(source, exported.corner_loop[c0:c1], color)
+            points, quads, edge = _face_grid(corners, int(cuts[face]))
             base = sum(len(v) for v in vertices)
             vertices.append(points[:, :3])
-            uvs.append(points[:, 3:])
+            uvs.append(points[:, 3:5])
+            colors.append(points[:, 5:])
             faces.extend((quads + base).tolist())
             face_ids.append(np.full(len(points), face, np.int64))
             border.append(edge)
@@ -189,6 +198,7 @@ class ProbeGrid:
             material_of_face.extend([materials.index(material)] * len(quads))
         self.points = np.concatenate(vertices)
         self.uv = np.concatenate(uvs)
+        self.color = np.concatenate(colors)
         self.face_id = np.concatenate(face_ids)
         self.interior = ~np.concatenate(border)
         counts = np.bincount(self.face_id, self.interior, minlength=exported.num_faces)
@@ -204,6 +214,11 @@ class ProbeGrid:
             loop_vertex = np.concatenate([np.asarray(p, np.int64) for p in polygons])
             layer = mesh.uv_layers.new(name=uv_map)
             layer.data.foreach_set("uv", self.uv[loop_vertex].astype(np.float32).ravel())
+        if color:
+            rgba = np.ones((len(self.points), 4), np.float32)
+            rgba[:, :3] = self.color
+            mesh.color_attributes.new(color, "FLOAT_COLOR", "POINT").data.foreach_set(
+                "color", rgba.ravel())
         mesh.update()
         self.obj = bpy.data.objects.new(name, mesh)
         if hasattr(self.obj, "hirad"):
@@ -391,6 +406,29 @@ def _corner_uvs(source, loops, uv_map):
     if layer is None or not source.writable:
         return np.zeros((len(loops), 2))
     return np.array([layer.data[int(loop)].uv[:] for loop in loops])
+
+
+def _corner_colors(source, loops, name):
+    """(k, 3) linear RGB of color attribute `name` at the exported corners (their loops) of
+    one face of the source object; zeros when it has none."""
+    obj = bpy.data.objects.get(source.name) if name else None
+    mesh = obj.data if obj is not None and obj.type == "MESH" else None
+    attribute = mesh.color_attributes.get(name) if mesh is not None else None
+    if attribute is None or not source.writable:
+        return np.zeros((len(loops), 3))
+    if attribute.domain == "POINT":
+        return np.array([attribute.data[mesh.loops[int(loop)].vertex_index].color[:3]
+                         for loop in loops])
+    return np.array([attribute.data[int(loop)].color[:3] for loop in loops])
+
+
+def grid_cuts(exported, spacing, lo=2, hi=32):
+    """(F,) grid cuts per exported face so that probe points lie about `spacing` (m) apart:
+    sqrt(area) / spacing, clipped to [lo, hi]."""
+    from hirad.core import scene_data
+
+    areas = scene_data.face_areas(exported.vertices, exported.face_sizes, exported.face_indices)
+    return np.clip(np.round(np.sqrt(areas) / spacing), lo, hi).astype(np.int64)
 
 
 def _dedupe(quad):
