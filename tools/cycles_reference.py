@@ -1,5 +1,6 @@
-"""Cycles as the reference for HiRad (used by tests/blender/test_cycles_validation.py and
-tools/demo_blender.py). Runs inside Blender.
+"""Cycles as the reference for HiRad (used by tools/make_validation.py, which bakes the stored
+references of tests/blender/test_validation.py, and by tools/demo_blender.py). Runs inside
+Blender.
 
 What a radiosity solution is compared with (reference README, "Cycles as a reference"):
 a Cycles bake of type DIFFUSE with pass_filter {'DIRECT', 'INDIRECT', 'COLOR'} is the

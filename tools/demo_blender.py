@@ -287,7 +287,7 @@ def run(args):
     print(f"Cycles ({args.samples} samples, {cycles.shape[1]} x {cycles.shape[0]} pixels, "
           f"{cycles_seconds:.1f} s) against HiRad AR: relative L2 of the 5 x 5 pixel means "
           f"{image_error:.2%} (pixels, light and AA included; the point bake of "
-          f"tests/blender/test_cycles_validation.py measures the solver alone)")
+          f"tests/blender/test_validation.py measures the solver alone)")
     for name in ("cornell_naive.png", "cornell_ar.png", "cornell_fe.png", "cornell_methods.png",
                  "cornell_cycles.png", "cornell_cycles_vs_hirad.png"):
         print(f"demo: wrote {os.path.join(out, name)}")

@@ -239,7 +239,7 @@ def test_sun_patch_matches_a_cycles_bake():
 
     Measured (128 samples): 22 sunlit points, HiRad / Cycles 0.9989; 199 shaded points (bounce
     light only), 0.938: the ~6 % loss of indirect light at MEDIUM that
-    test_cycles_validation.py measures on the Cornell box."""
+    the validation states measure on the Cornell box (docs/validation.md)."""
     import os
     import sys
 
