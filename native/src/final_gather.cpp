@@ -77,22 +77,33 @@ double lightFormFactor(const Element& at, const Element& source, const LightReco
     return regionFormFactor(at, source, *light.region, depth);
 }
 
+double lightPartWeight(const SolverState& st, const Element& at, const Link& l, double f,
+                       const LightRecord& light) {
+    auto coverage = [&](int e) {
+        const Element& el = st.elements[e];
+        return light.region->coverage(el.corners, el.numCorners);
+    };
+    return lightFormFactor(at, st.elements[l.source], light) -
+           pointLinkWeighted(st, at, l, f, coverage);
+}
+
 namespace {
 
 // What the dynamic lights on element source l.source bring to `at` beyond
-// the mean coverage its leaves emit (pointLinkLightsPart): their emission
-// over their exact coverage of the source, less that part; f is the point
+// the mean coverage its parts emit in their radiosities: each light's
+// emission over its exact coverage of the source, less its coverage of the
+// parts as pointLinkLight weighs them (pointLinkWeighted: the coverage of a
+// part, not its emission, which only leaves keep current); f is the point
 // form factor to the source. 0 for a source without lights on its face.
 Rgb lightsCorrection(const SolverState& st,
                      const std::vector<std::vector<const LightRecord*>>& lightsOn,
                      const Element& at, const Link& l, double f) {
     const Element& src = st.elements[l.source];
-    if (lightsOn[src.face].empty()) return Rgb::Zero();
-    Rgb exact = Rgb::Zero();
+    Rgb sum = Rgb::Zero();
     for (const LightRecord* light : lightsOn[src.face]) {
-        exact += lightFormFactor(at, src, *light) * light->emission;
+        sum += lightPartWeight(st, at, l, f, *light) * light->emission;
     }
-    return exact - pointLinkLightsPart(st, at, l, f);
+    return sum;
 }
 
 }  // namespace
@@ -122,13 +133,11 @@ Element gatherPointElement(const SolverState& st, const Element& leaf, const Vec
 double gatherVisibility(const SolverState& st, const LightSampling& sampling, const Element& at,
                         int li, const Link& l, int rays, std::uint64_t key, RayCounter& counter) {
     if (rays <= 0) return 1;
-    // A link that the solve's rays found wholly open is open from every point
-    // of its receiver (the rays spread over both ends): the point's rays go to
-    // the links in part or wholly blocked only. Not the wholly blocked ones:
-    // their 0 also stands for "no pair of the link's samples faced", and the
-    // rays of elements that touch can all end inside the other (a furnace
-    // room's edges lost half their light).
-    if (st.settings.visibilityRays > 0 && float(l.visibility) == 1.0f) return 1;
+    // Every link casts the point's own rays, even one whose own rays all
+    // arrived: those spread over a receiver that may be much larger than the
+    // point's leaf, and a link refined while its source was dark (a light
+    // painted on it later) is coarse. Taking such links as open put the
+    // office's screens 8.3% from Cycles by AR and FE, against 2.9%.
     const int source = l.source;
     SplitMix64 rng = linkRng(st.settings.seed ^ key, kGatherSalt, li, source);
     const double visibility =

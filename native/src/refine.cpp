@@ -1237,14 +1237,6 @@ double pointLinkWeighted(const SolverState& st, const Element& at, const Link& l
     return exactFromValues(st, at, l, f, [&](int e) { return Rgb(Rgb::Constant(value(e))); })(0);
 }
 
-Rgb pointLinkLightsPart(const SolverState& st, const Element& at, const Link& l, double f) {
-    auto lightsEmission = [&](int e) -> Rgb {
-        const Element& el = st.elements[e];
-        return el.emission.cast<double>() - st.scene.emission(el.face);
-    };
-    return exactFromValues(st, at, l, f, lightsEmission);
-}
-
 void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
                                  const TransportUpdate* update) {
     // Each source at its face's reach: fine once an AR update changed the

@@ -157,12 +157,7 @@ void gatherLink(const RefreshContext& c, const SampleRecord& s, const Element& a
     if (!isCluster(l.source)) {
         const Element& src = st.elements[l.source];
         for (const LightRecord* lr : c.lightsOn[src.face]) {
-            auto coverage = [&](int e) {
-                const Element& el = st.elements[e];
-                return lr->region->coverage(el.corners, el.numCorners);
-            };
-            const double w =
-                lightFormFactor(at, src, *lr) - pointLinkWeighted(st, at, l, f, coverage);
+            const double w = lightPartWeight(st, at, l, f, *lr);
             total += w * lr->emission;
             lightWeights.emplace_back(lr->id, w);
         }

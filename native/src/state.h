@@ -319,14 +319,6 @@ LinearLight pointLinkLinearLight(const SolverState& s, const Element& at, const 
 double pointLinkWeighted(const SolverState& s, const Element& at, const Link& l, double f,
                          const std::function<double(int)>& value);
 
-// refine.cpp: the part of pointLinkLight's light (element source l.source)
-// that the dynamic lights' emission on the source's leaves brings, as
-// pointLinkLight weighs it: each leaf emits its mean coverage times a
-// light's emission (FE, or a mask finer than the mesh), which the final
-// gather replaces by the lights' exact coverage over the source. f: the
-// point form factor to the source (pointLinkLight's).
-Rgb pointLinkLightsPart(const SolverState& s, const Element& at, const Link& l, double f);
-
 // final_gather.cpp: the irradiance (radiance units; times rho it is the
 // reflected radiance) that the links reaching leaf li bring to point x on
 // it, each evaluated from x (pointLinkLight) with the visibility of `rays`
@@ -351,6 +343,12 @@ Element gatherPointElement(const SolverState& s, const Element& leaf, const Vec3
 double gatherVisibility(const SolverState& s, const LightSampling& sampling, const Element& at,
                         int li, const Link& l, int rays, std::uint64_t key, RayCounter& counter);
 double lightFormFactor(const Element& at, const Element& source, const LightRecord& light);
+// final_gather.cpp: the weight of a light's emission in what element source
+// l.source brings to `at` beyond the mean coverage its parts emit: the
+// light's exact-coverage form factor less its coverage of the parts as
+// pointLinkLight weighs them; f: the point form factor to the source.
+double lightPartWeight(const SolverState& s, const Element& at, const Link& l, double f,
+                       const LightRecord& light);
 
 // final_gather.cpp: a point's part of the gather's seed, from its face and
 // the bits of its coordinates: a point's value does not depend on the batch
