@@ -339,7 +339,7 @@ bool makeClusterLink(const SolverState& s, int receiver, int source, Link& out, 
 
 double leafSourceVisibility(const SolverState& s, const Element& leaf, int source,
                             const std::vector<float>& light, const std::vector<double>& rootLight,
-                            int samples, SplitMix64& rng, RayCounter& rays) {
+                            int samples, SplitMix64& rng, RayCounter& rays, bool overLeaf) {
     constexpr int kMax = 256;
     samples = std::min(samples, kMax);
     if (isCluster(source)) {
@@ -354,10 +354,13 @@ double leafSourceVisibility(const SolverState& s, const Element& leaf, int sourc
     double a[kMax], b[kMax], fraction[kMax], unused[kMax];
     nRooks(rng, samples, a, b);
     nRooks(rng, samples, unused, fraction);
+    // The rays' starts on the leaf, in strata of their own.
+    double la[kMax], lb[kMax];
+    if (overLeaf) nRooks(rng, samples, la, lb);
     Vec3 origins[kMax], targets[kMax];
     double weight[kMax];
     std::uint8_t open[kMax];
-    const Vec3 origin = leaf.centroid + s.rayOffset * leaf.normal;
+    const Vec3 centre = leaf.centroid + s.rayOffset * leaf.normal;
     int valid = 0;
     for (int i = 0; i < samples; ++i) {
         // u in [0, 1): which part of the source's light the sample stands
@@ -388,11 +391,12 @@ double leafSourceVisibility(const SolverState& s, const Element& leaf, int sourc
         const Element& part = s.elements[e];
         const Vec3 y = elementPoint(part, a[i], b[i]);
         const Vec3& ny = part.normal;
-        const Vec3 d = y - leaf.centroid;
+        const Vec3 x = overLeaf ? elementPoint(leaf, la[i], lb[i]) : leaf.centroid;
+        const Vec3 d = y - x;
         const double r2 = d.squaredNorm();
         const double w = std::max(0.0, d.dot(leaf.normal)) * std::max(0.0, -d.dot(ny)) / (r2 * r2);
         if (!(w > 0)) continue;
-        origins[valid] = origin;
+        origins[valid] = overLeaf ? Vec3(x + s.rayOffset * leaf.normal) : centre;
         targets[valid] = y + s.rayOffset * ny;
         weight[valid++] = w;
     }

@@ -82,9 +82,12 @@ double sphereVariation(double distance, double radii);
 // element source from its own quadtree. So dark and hidden parts draw none,
 // where the link's own visibility averages over all of both nodes' patches
 // alike. -1 when the source sends nothing or no sample faces the leaf.
+// With overLeaf the rays start at stratified points over the leaf instead
+// of its centre: its mean visibility, for a leaf that a shadow or another
+// surface may cross.
 double leafSourceVisibility(const SolverState& s, const Element& leaf, int source,
                             const std::vector<float>& light, const std::vector<double>& rootLight,
-                            int samples, SplitMix64& rng, RayCounter& rays);
+                            int samples, SplitMix64& rng, RayCounter& rays, bool overLeaf = false);
 
 // Radiosity of every cluster from its children's (area mean), children
 // first: after the patches' radiosities changed.

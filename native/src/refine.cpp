@@ -1015,8 +1015,27 @@ constexpr int kMinLeafVisibilityRays = 4;
 // without), 0.63-0.74 s with 2 (a busier machine).
 constexpr int kUpdateLeafVisibilityRays = 1;
 
-// A leaf's partly blocked cluster link: its light and form factor at the
-// leaf, visibility left out, and its visibility at the leaf.
+// Whether the light link l brings is off by the correlation of its
+// visibility with its source's radiosity: a partly blocked link from an
+// element with children (their radiosities differ). The link's visibility
+// is the fraction of rays to points spread evenly over the source, but
+// where the source is hidden (the floor under a block that stands on it,
+// the floor in the block's shadow) it is also dark, so mean radiosity times
+// mean visibility counts that darkness twice. Such a link takes the leaf's
+// own visibility of the source's light (rays to points drawn by A * B), as
+// every partly blocked cluster link does. In the closed Cornell box (a black
+// front wall) the leaves absorbed 0.970 of the emitted power at bf_epsilon
+// 3e-3 and 0.993 at 1e-4 with the links' own visibility, 1.003 and 1.000
+// with the leaf's (tests/python/test_energy.py). A leaf source is uniform:
+// the link's own rays, spread over the receiver too, are the better
+// estimate there.
+bool radiosityCorrelated(const SolverState& st, const Link& l) {
+    return l.visibility > 0 && l.visibility < 1 && !isCluster(l.source) &&
+           !st.elements[l.source].leaf();
+}
+
+// A leaf's partly blocked link (radiosityCorrelated): its light and form
+// factor at the leaf, visibility left out, and its visibility at the leaf.
 struct PartialLink {
     const Link* link;
     Rgb light;
@@ -1042,13 +1061,14 @@ LightSampling lightSampling(const SolverState& st, const Value& value) {
 // A partly blocked cluster link's visibility is an average over all the
 // patches of both nodes, the hidden ones too (a box top's patches and the
 // box's bottom inside the floor alike): at the leaf, rays from its centre to
-// the source's light say how much of it arrives. leafRays of them, shared
-// among the leaf's partly blocked links by their light (stratified); a link
-// whose share is under kMinLeafVisibilityRays keeps its own visibility and
-// casts none. Sets each link's visibility.
+// the source's light say how much of it arrives (with overLeaf, rays from
+// points over it). leafRays of them, shared among the leaf's partly blocked
+// links by their light (stratified); a link whose share is under
+// kMinLeafVisibilityRays keeps its own visibility and casts none. Sets each
+// link's visibility.
 void partialVisibility(const SolverState& st, const Element& leaf, int li,
                        std::vector<PartialLink>& partial, const LightSampling& ls, int leafRays,
-                       RayCounter& rays) {
+                       RayCounter& rays, bool overLeaf = false) {
     if (partial.empty()) return;
     double total = 0;
     for (const PartialLink& p : partial) total += p.light.abs().sum();
@@ -1063,7 +1083,7 @@ void partialVisibility(const SolverState& st, const Element& leaf, int li,
         if (samples >= kMinLeafVisibilityRays) {
             SplitMix64 at = linkRng(st.settings.seed, 0xE7037ED1A0B428DBull, li, p.link->source);
             v = leafSourceVisibility(st, leaf, p.link->source, ls.element, ls.roots, samples, at,
-                                     rays);
+                                     rays, overLeaf);
         }
         p.visibility = v >= 0 ? v : double(p.link->visibility);
     }
@@ -1106,11 +1126,17 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     };
     auto every = [](int) { return true; };
     const int leafRays = kLeafVisibilityRays * st.settings.visibilityRays;
-    const bool leafVisibility = !st.clusters.empty() && leafRays > 0;
+    const bool leafVisibility = leafRays > 0;
     const LightSampling sampling = leafVisibility ? radiositySampling(st) : LightSampling{};
     chunkedFor(st, arena, n, 64, [&](const tbb::blocked_range<int>& range) {
         RayCounter rays;
         std::vector<PartialLink> partial;  // the leaf's partly blocked cluster links
+        // Its radiosityCorrelated patch links. Their rays start at points
+        // over the leaf: from its centre, a chair leg's top inside the seat
+        // (test_large_inputs), its centre in the plane of the chair back's
+        // face that crosses it, saw light along that plane, 0.023 of the
+        // visible faces' mean B (0.013 from points over it, 0.011 before).
+        std::vector<PartialLink> partialPatch;
         for (int li = range.begin(); li < range.end(); ++li) {
             Element& leaf = st.elements[li];
             if (!leaf.leaf()) continue;
@@ -1119,8 +1145,13 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             // by their own): at most 1 for a leaf that sees each surface
             // once.
             double closure = 0;
+            // A link radiosityCorrelated takes the leaf's own visibility.
             auto exactOf = [&](const Link& l, bool, const auto& leafF) {
                 const double f = leafF();
+                if (leafVisibility && radiosityCorrelated(st, l)) {
+                    partialPatch.push_back({&l, exactFrom(st, leaf, l, f), f});
+                    return Rgb(Rgb::Zero());  // added with its visibility below
+                }
                 closure += double(l.visibility) * f;
                 return exactFrom(st, leaf, l, f);
             };
@@ -1146,6 +1177,7 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
                 closure += v * formFactor;
             };
             partial.clear();
+            partialPatch.clear();
             auto fromCluster = [&](const Link& l) {
                 hierarchical += double(l.formFactor) * l.visibility * nodeRadiosity(st, l.source);
                 const Eigen::Array4d light4 =
@@ -1165,7 +1197,11 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
             // before, 0.9839 and 2.1% with this and the cluster links' own
             // form factors in the closure (above).
             partialVisibility(st, leaf, li, partial, sampling, leafRays, rays);
+            partialVisibility(st, leaf, li, partialPatch, sampling, leafRays, rays, true);
             for (const PartialLink& p : partial) addCluster(p.light, p.formFactor, p.visibility);
+            for (const PartialLink& p : partialPatch) {
+                addCluster(p.light, p.formFactor, p.visibility);
+            }
             // More than the whole hemisphere: a shadow the coarse links'
             // rays missed (an ancestor's link to a floor that a block right
             // under this leaf hides) counts a surface twice. Scale it back.

@@ -188,7 +188,7 @@ def test_ar_that_only_splits_the_light_face(clustering):
     assert np.all(np.isfinite(s.face_radiosity()))
 
 
-@pytest.mark.parametrize("method, bound", [("ar", 0.02), ("fe", 0.05)])
+@pytest.mark.parametrize("method, bound", [("ar", 0.025), ("fe", 0.05)])
 def test_full_mask_equals_emitting_face(method, bound):
     scene, face = cornell()
     f = face["back_wall"]
@@ -202,8 +202,12 @@ def test_full_mask_equals_emitting_face(method, bound):
     polygon.add_light(f, corners, LIGHT, method=method)
     np.testing.assert_array_equal(s.face_radiosity(), polygon.face_radiosity())
     # And the face made to emit from scratch (naive), within the method's bound against
-    # naive (test_update_matches_naive's). Measured AR 1.9%, FE 2.6% (FE's coarse
-    # correction; 1.9% with AR's).
+    # naive (test_update_matches_naive's, AR's 2% there with room to spare). Measured AR
+    # 2.3%, FE 2.7% (FE's coarse correction). AR 1.9% and FE 2.5% before the solve's
+    # correction gave partly blocked links from sources with children the leaves' own
+    # visibility (refine.cpp, radiosityCorrelated): naive, a solve, has it for the wall's
+    # light; an update's correction keeps the links' visibility (by parts it must: its
+    # rays would depend on which lights are evaluated together).
     ref = _hirad.Solver(scene, **SETTINGS)
     ref.add_light(f, corners, LIGHT, method="naive")
     areas = face_areas(ref, scene)

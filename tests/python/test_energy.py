@@ -7,6 +7,8 @@ F from Lambert's point-to-polygon formula (README, "Point-to-polygon"), computed
 numpy on a fine grid and B(x) from radiosity_at.
 """
 
+import os
+
 import numpy as np
 import pytest
 
@@ -85,3 +87,88 @@ def test_two_parallel_squares():
     b_top = 1 / (1 - 0.24 * f * f)
     np.testing.assert_allclose(solver.face_radiosity()[:, 0], [b_top, 0.6 * f * b_top],
                                rtol=0.01)
+
+
+# --- closed scenes: every watt emitted is absorbed ----------------------------------------
+
+SCENES_DIR = os.path.join(os.path.dirname(__file__), os.pardir, os.pardir, "scenes")
+
+
+def leaf_absorbed_over_emitted(solver, face_rho):
+    """Power absorbed / power emitted over the solution's leaves (per channel): at each leaf
+    H = (B - E) / rho and it absorbs (1 - rho) H A. face_rho (F, 3), every rho > 0. In a
+    closed scene where nothing sees the back of a face, exactly 1 (conservation of energy)."""
+    el = solver.elements()
+    leaf = el["leaf"]
+    a, b, e = el["area"][leaf, None], el["radiosity"][leaf], el["emission"][leaf]
+    rho = face_rho[el["face"][leaf]]
+    return (a * (1 - rho) * (b - e) / rho).sum(axis=0) / (a * e).sum(axis=0)
+
+
+def cornell_reflectance():
+    """(F, 3) Kd of scenes/cornell_box.obj's faces in file order (= scene face ids)."""
+    kd, current = {}, None
+    with open(os.path.join(SCENES_DIR, "cornell_box.mtl")) as f:
+        for line in f:
+            parts = line.split()
+            if parts and parts[0] == "newmtl":
+                current = parts[1]
+            elif parts and parts[0] == "Kd":
+                kd[current] = [float(x) for x in parts[1:4]]
+    rho = []
+    with open(os.path.join(SCENES_DIR, "cornell_box.obj")) as f:
+        for line in f:
+            parts = line.split()
+            if parts and parts[0] == "usemtl":
+                current = parts[1]
+            elif parts and parts[0] == "f":
+                rho.append(kd[current])
+    return np.array(rho)
+
+
+def test_closed_cornell_box_absorbs_what_it_emits():
+    # The Cornell box closed by a front wall z = 0 of reflectance 0.001 (nearly the open
+    # box: it absorbs what would escape). Measured at bf_epsilon 3e-3 (MEDIUM), absorbed /
+    # emitted per channel: 0.970, 0.968, 0.973 while a partly blocked link from a patch with
+    # children took its own visibility at every leaf under it (refine.cpp,
+    # radiosityCorrelated: the floor's hidden and shadowed parts are dark where its rays are
+    # blocked, counted twice); 1.001, 0.998, 0.995 with the leaf's own visibility of the
+    # source's light. At 1e-4: 0.993 before, 1.001 after. The empty box (no blocks): 1.001,
+    # 0.998, 0.994 before and after.
+    scene, _ = _hirad.load_obj(os.path.join(SCENES_DIR, "cornell_box.obj"))
+    builders.add_rect(scene, (0, 0, 0), (556, 0, 0), (0, 548.8, 0), 0.001)
+    rho = np.vstack([cornell_reflectance(), np.full((1, 3), 0.001)])
+    solver = builders.solve(scene, bf_epsilon=3e-3, visibility_rays=16, tolerance=1e-6)
+    ratio = leaf_absorbed_over_emitted(solver, rho)
+    print("closed Cornell box: absorbed / emitted", ratio, solver.stats()["leaves"], "leaves")
+    np.testing.assert_allclose(ratio, 1.0, atol=0.01)
+
+
+def test_closed_box_with_a_block_absorbs_what_it_emits():
+    # A unit box (rho 0.8, five bounces on average), the middle ninth of its ceiling
+    # emitting, a block standing on the floor. Measured at bf_epsilon 3e-3, absorbed /
+    # emitted: 0.984 before the leaves' own visibility of radiosityCorrelated links
+    # (refine.cpp), 1.000 after.
+    scene = _hirad.Scene()
+    rho = 0.8
+    for name, (o, u, v) in {
+        "floor": ((0, 0, 0), (0, 0, 1), (1, 0, 0)),
+        "left": ((0, 0, 0), (0, 1, 0), (0, 0, 1)),
+        "right": ((1, 0, 0), (0, 0, 1), (0, 1, 0)),
+        "back": ((0, 0, 0), (1, 0, 0), (0, 1, 0)),
+        "front": ((0, 0, 1), (0, 1, 0), (1, 0, 0)),
+    }.items():
+        builders.add_rect(scene, o, u, v, rho)
+    for i in range(3):
+        for j in range(3):
+            light = 1.0 if (i, j) == (1, 1) else None
+            builders.add_rect(scene, (i / 3, 1, j / 3), (1 / 3, 0, 0), (0, 0, 1 / 3), rho, light)
+    lo, hi = np.array([0.2, 0.0, 0.2]), np.array([0.5, 0.4, 0.5])
+    dx, dy, dz = (hi - lo) * np.eye(3)
+    for origin, u, v in [(lo + dy, dz, dx), (lo, dz, dy), (lo + dx, dy, dz), (lo, dy, dx),
+                         (lo + dz, dx, dy)]:
+        builders.add_rect(scene, origin, u, v, rho)
+    solver = builders.solve(scene, bf_epsilon=3e-3, visibility_rays=16, tolerance=1e-6)
+    ratio = leaf_absorbed_over_emitted(solver, np.full((scene.num_faces, 3), rho))[0]
+    print(f"closed box with a block: absorbed / emitted {ratio:.4f}")
+    assert ratio == pytest.approx(1.0, abs=0.005)

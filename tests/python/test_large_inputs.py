@@ -447,9 +447,12 @@ def test_clustered_matches_all_pairs_among_intersecting_boxes(furnished):
 def test_hidden_faces_stay_dark(furnished, room, clustering):
     # A face inside another box, or lying on the floor facing it, sees only the backs of
     # faces: B = 0, but for light from elements that straddle the box's walls. Measured,
-    # max hidden B / mean visible B of the furniture: boxes unclustered 0.0093, clustered
-    # 0.0141 (0.0122 before the leaves' own visibility of partly blocked cluster links);
-    # chairs unclustered 0.0069, clustered 0.0108. Clustered, before:
+    # max hidden B / mean visible B of the furniture: boxes unclustered 0.0076, clustered
+    # 0.0169; chairs unclustered 0.0131, clustered 0.0141 (a leg's top inside the seat,
+    # its centre in the plane of the chair back's side). Before the leaves' own visibility
+    # of partly blocked patch links from sources with children (refine.cpp,
+    # radiosityCorrelated): 0.0093, 0.0141, 0.0069, 0.0108; boxes clustered 0.0122 before
+    # that of the cluster links. Clustered, before:
     # - a receiving cluster's patches had to all face its way in one plane: chairs 2.52 (a
     #   leg's top inside the seat got the seat top's radiosity, the legs' bottoms the
     #   floor's);
