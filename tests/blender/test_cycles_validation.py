@@ -20,20 +20,28 @@ visible: the 30 under the blocks get no light in Cycles and are left out):
 | bf_epsilon 1e-4, 16 rays | 21,392 | 4.2% |
 
 With the final gather at the points (`radiosity_at(..., gather=True)`) instead of the smooth
-reconstruction: 2.0% at MEDIUM, 1.0% at bf_epsilon 1e-4 (reflected power 0.981 and 0.994 of
-Cycles').
+reconstruction: 1.2% at MEDIUM, 0.9% at bf_epsilon 1e-4 (reflected power 0.994 and 0.997 of
+Cycles'; per face 0.983-1.037 and 0.983-1.012).
+
+The table's and the gather's figures before the solve's transport correction gave a partly
+blocked link from a patch with children the leaf's own visibility of its light (native/src/
+refine.cpp, radiosityCorrelated): 9.4% / 7.4% / 6.3% / 4.2%; gathered 2.0% and 1.0%, power
+0.981 and 0.994 (per face 0.960-1.012 and 0.977-1.007). Since (this test's 2 x 2048 samples):
+MEDIUM 7.7% and 4.3% at 1e-4 reconstructed.
 
 against a Cycles bake of 2 x 4096 samples per point (noise 0.51% for their mean); this test's
 own 2 x 2048 samples give 9.46% and 4.26%. The pointwise ratio HiRad / Cycles spreads by
 +-10-20% at MEDIUM (piecewise-constant elements and their reconstruction), and the error falls
 steadily as bf_epsilon falls, so it is HiRad's discretisation, not a mismatch of the two
-models. Part of it is a bias: HiRad's total reflected power is 6.0% below Cycles' at MEDIUM
-and 2.5% below at 1e-4. It is lost in the indirect light: the floor's direct light alone
-agrees (power ratio 1.016 at MEDIUM, 0.993 at 1e-4), the empty box (no blocks) loses the same
-6% at MEDIUM with 0, 16 or 64 shadow rays alike, and Cycles gives 1.0002 of the exact
-B - E = E rho / (1 - rho) in a closed furnace box. So the test asserts the fine solution
-under 5%, MEDIUM under 11%, that refining brings HiRad closer to Cycles, and
-the power bias within bounds that a fix of that loss would still pass.
+models. Part of it was a bias: HiRad's total reflected power was 6.0% below Cycles' at MEDIUM
+and 2.5% below at 1e-4 (3.5% and 1.3% since), and Cycles gives 1.0002 of the exact
+B - E = E rho / (1 - rho) in a closed furnace box. Most of it was the solution's: the floor,
+dark where a block hides it or shades it, sent its mean radiosity times its links' mean
+visibility, the dark parts counted twice (the closed box absorbed 0.970 of what it emitted,
+tests/python/test_energy.py; 0.998 since). What remains is mostly the reconstruction's: the
+empty box (no blocks) loses the same with 0, 16 or 64 shadow rays alike. So the test asserts
+the fine solution under 5%, MEDIUM under 11%, that refining brings HiRad closer to Cycles, and
+the power bias within bounds.
 
 Cycles noise: two bakes of SAMPLES per point with different seeds; their difference gives the
 noise of one bake, 1.0% at 2048 samples, so the mean's 0.7% moves a 4.2% error by
@@ -88,6 +96,16 @@ def reflected(result, probe, gather=False):
     return radiance - result.exported.emission[probe.face_id]
 
 
+def face_power_ratios(probe, weight, hirad, cycles):
+    """{face id: HiRad's reflected power / Cycles'} over the probe's visible points of each
+    face (area-weighted sums, RGB summed)."""
+    out = {}
+    for face in np.unique(probe.face_id[weight > 0]):
+        w = (weight * (probe.face_id == face))[:, None]
+        out[int(face)] = float(np.sum(w * hirad)) / float(np.sum(w * cycles))
+    return out
+
+
 @pytest.mark.skipif(not os.path.exists(SAMPLE), reason="blend_samples/cornell_box.blend is "
                     "missing: run blend_samples/make_samples.py")
 def test_cornell_sample_matches_cycles():
@@ -120,20 +138,24 @@ def test_cornell_sample_matches_cycles():
                       for g in gathered]
     print(f"final gather: rel. L2 MEDIUM {gathered_errors[0]:.2%}, fine {gathered_errors[1]:.2%}; "
           f"reflected power / Cycles' {gathered_power[0]:.4f}, {gathered_power[1]:.4f}")
+    for name, g in zip(("MEDIUM", "fine"), gathered):
+        ratios = face_power_ratios(probe, weight, g, cycles)
+        print(f"final gather, {name}: reflected power / Cycles' per face " + ", ".join(
+            f"{face} {ratio:.3f}" for face, ratio in ratios.items()))
 
     assert reference_noise < 0.01  # measured 0.73%: well below the 5% bound
-    assert error_fine < 0.05  # measured 4.2%
-    assert error_medium < 0.11  # measured 9.4%
-    assert error_fine < 0.6 * error_medium  # refining converges towards Cycles (0.45)
-    # Reflected power over the surfaces (area-weighted sums): measured HiRad / Cycles 0.940 at
-    # MEDIUM and 0.975 when fine (the bias of the docstring).
+    assert error_fine < 0.05  # measured 4.3%
+    assert error_medium < 0.11  # measured 7.7%
+    assert error_fine < 0.6 * error_medium  # refining converges towards Cycles (0.56)
+    # Reflected power over the surfaces (area-weighted sums): measured HiRad / Cycles 0.965 at
+    # MEDIUM and 0.987 when fine (the bias of the docstring).
     power = [float(np.sum(weight[:, None] * h)) / float(np.sum(weight[:, None] * cycles))
              for h in (hirad_medium, hirad_fine)]
     print(f"reflected power HiRad / Cycles: MEDIUM {power[0]:.4f}, fine {power[1]:.4f}")
     assert 0.92 < power[0] < 1.02 and 0.96 < power[1] < 1.02
     assert abs(power[1] - 1) < abs(power[0] - 1)
-    # The final gather (radiosity_at(..., gather=True)): measured 2.0% at MEDIUM and 1.0% fine,
-    # reflected power 0.981 and 0.994 of Cycles'.
+    # The final gather (radiosity_at(..., gather=True)): measured 1.2% at MEDIUM and 0.9% fine,
+    # reflected power 0.994 and 0.997 of Cycles'.
     assert gathered_errors[0] < 0.03 and gathered_errors[1] < 0.02
     assert all(0.97 < p < 1.02 for p in gathered_power)
 
