@@ -142,4 +142,30 @@ bool facePatches(const Scene& scene, int f, std::vector<RootPatch>& out) {
     return out.size() > before;
 }
 
+// Splits a convex polygon by the line through a, b (in the plane with normal
+// n) into the parts left and right of it.
+void splitConvex(const std::vector<Vec3>& poly, const Vec3& a, const Vec3& b, const Vec3& n,
+                 std::vector<Vec3>& left, std::vector<Vec3>& right) {
+    const Vec3 side = n.cross(b - a);  // points to the left of a -> b
+    left.clear();
+    right.clear();
+    const size_t m = poly.size();
+    for (size_t i = 0; i < m; ++i) {
+        const Vec3& p = poly[i];
+        const Vec3& q = poly[(i + 1) % m];
+        const double dp = (p - a).dot(side), dq = (q - a).dot(side);
+        if (dp >= 0) left.push_back(p);
+        if (dp <= 0) right.push_back(p);
+        if ((dp > 0 && dq < 0) || (dp < 0 && dq > 0)) {
+            const Vec3 x = p + dp / (dp - dq) * (q - p);
+            left.push_back(x);
+            right.push_back(x);
+        }
+    }
+}
+
+double polygonArea(const std::vector<Vec3>& p) {
+    return p.size() < 3 ? 0.0 : 0.5 * newellNormal(p.data(), static_cast<int>(p.size())).norm();
+}
+
 }  // namespace hirad

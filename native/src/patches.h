@@ -32,4 +32,12 @@ bool facePatches(const Scene& scene, int f, std::vector<RootPatch>& out);
 // Newell normal (length = twice the area for a planar polygon).
 Vec3 newellNormal(const Vec3* corners, int n);
 
+// Splits a convex polygon by the line through a, b (in the plane with normal
+// n) into the parts left and right of it.
+void splitConvex(const std::vector<Vec3>& poly, const Vec3& a, const Vec3& b, const Vec3& n,
+                 std::vector<Vec3>& left, std::vector<Vec3>& right);
+
+// Area of a planar polygon (0 below 3 corners).
+double polygonArea(const std::vector<Vec3>& p);
+
 }  // namespace hirad
