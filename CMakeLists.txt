@@ -35,6 +35,7 @@ find_package(tinyobjloader REQUIRED)
 add_library(hirad_core STATIC
   native/src/scene.cpp
   native/src/settings.cpp
+  native/src/covered.cpp
   native/src/patches.cpp
   native/src/formfactor.cpp
   native/src/cluster.cpp

@@ -325,6 +325,8 @@ py::dict statsDict(const hirad::SolverStats& s) {
     py::dict d;
     d["input_faces"] = s.inputFaces;
     d["skipped_faces"] = s.skippedFaces;
+    d["covered_faces"] = s.coveredFaces;
+    d["covered_area"] = s.coveredArea;
     d["root_patches"] = s.rootPatches;
     d["elements"] = s.elements;
     d["leaves"] = s.leaves;

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "cluster.h"
+#include "covered.h"
 #include "dynamic.h"
 #include "reconstruct.h"
 #include "state.h"
@@ -103,7 +104,9 @@ std::unique_ptr<SolverState> buildState(const Scene& scene, const SolverSettings
     st->settings = settings;
     st->stats.inputFaces = scene.numFaces();
 
-    std::vector<RootPatch> roots;
+    std::vector<RootPatch> roots, coveredPatches;
+    const auto covers = findCovers(scene);
+    st->faceCovers.assign(scene.numFaces(), {});
     st->faceFirstRoot.assign(scene.numFaces(), 0);
     st->faceNumRoots.assign(scene.numFaces(), 0);
     st->faceArea.assign(scene.numFaces(), 0.0);
@@ -112,8 +115,23 @@ std::unique_ptr<SolverState> buildState(const Scene& scene, const SolverSettings
         bool polygonLit = false;
         for (const LightRecord& l : lights) polygonLit |= l.face == f && l.kind == "polygon";
         // Naive: a face under polygon lights is split along their edges.
-        const bool made =
-            polygonLit ? naiveFacePatches(scene, f, lights, roots) : facePatches(scene, f, roots);
+        // (A covered face keeps its covered part then.)
+        bool made;
+        if (polygonLit) {
+            made = naiveFacePatches(scene, f, lights, roots);
+        } else if (!covers[f].empty()) {
+            const size_t before = coveredPatches.size();
+            made = uncoveredFacePatches(scene, f, covers[f], roots, coveredPatches);
+            st->faceCovers[f] = coverRegions(scene, f, covers[f]);
+            ++st->stats.coveredFaces;
+            for (size_t k = before; k < coveredPatches.size(); ++k) {
+                const RootPatch& r = coveredPatches[k];
+                st->stats.coveredArea +=
+                    polygonArea(std::vector<Vec3>(r.corners, r.corners + r.numCorners));
+            }
+        } else {
+            made = facePatches(scene, f, roots);
+        }
         if (!made) ++st->stats.skippedFaces;
         st->faceNumRoots[f] = static_cast<int>(roots.size()) - st->faceFirstRoot[f];
     }
@@ -135,6 +153,11 @@ std::unique_ptr<SolverState> buildState(const Scene& scene, const SolverSettings
         st->faceArea[r.face] += e.area;
         totalArea += e.area;
         st->emittedPower += e.emission.maxCoeff() * e.area;
+        triangles.push_back({r.corners[0], r.corners[1], r.corners[2]});
+        if (r.numCorners == 4) triangles.push_back({r.corners[0], r.corners[2], r.corners[3]});
+    }
+    // Covered parts still block rays.
+    for (const RootPatch& r : coveredPatches) {
         triangles.push_back({r.corners[0], r.corners[1], r.corners[2]});
         if (r.numCorners == 4) triangles.push_back({r.corners[0], r.corners[2], r.corners[3]});
     }
@@ -772,6 +795,14 @@ Rgb emissionAt(const SolverState& st, const std::vector<std::vector<const LightR
     return e;
 }
 
+// Whether another face covers face f at x (covered.h): no radiosity there.
+bool coveredAt(const SolverState& st, int f, const Vec3& x) {
+    for (const auto& r : st.faceCovers[f]) {
+        if (r->coverageAt(x) > 0) return true;
+    }
+    return false;
+}
+
 std::vector<std::vector<const LightRecord*>> lightsByFace(const SolverState& st,
                                                           const std::vector<LightRecord>& lights) {
     std::vector<std::vector<const LightRecord*>> lightsOn(st.scene.numFaces());
@@ -786,6 +817,7 @@ std::vector<std::vector<const LightRecord*>> lightsByFace(const SolverState& st,
 Rgb gatherPoint(const SolverState& st, const Reconstruction& recon,
                 const std::vector<std::vector<const LightRecord*>>& lightsOn,
                 const LightSampling& sampling, int f, const Vec3& p, int rays) {
+    if (coveredAt(st, f, p)) return Rgb::Zero();
     if (st.faceNumRoots[f] == 0) return emissionAt(st, lightsOn, f, p);
     const int li = recon.locateLeaf(f, p);
     const Vec3 x = closestPointOn(st.elements[li], p);
@@ -811,6 +843,10 @@ std::vector<Rgb> Solver::radiosityAt(const std::vector<int>& faces,
             [&](const tbb::blocked_range<size_t>& range) {
                 for (size_t i = range.begin(); i < range.end(); ++i) {
                     const int f = faces[i];
+                    if (coveredAt(st, f, points[i])) {
+                        out[i] = Rgb::Zero();
+                        continue;
+                    }
                     const Rgb e = emissionAt(st, lightsOn, f, points[i]);
                     out[i] = st.faceNumRoots[f] > 0
                                  ? Rgb(e + impl_->reconstruction->reflectedAt(f, points[i]))
@@ -855,7 +891,8 @@ std::vector<Rgb> Solver::faceRadiosity() const {
     for (int f = 0; f < st.scene.numFaces(); ++f) {
         const int first = st.faceFirstRoot[f], count = st.faceNumRoots[f];
         if (count == 0) {
-            out[f] = st.scene.emission(f);
+            // Skipped (no area) or covered whole.
+            out[f] = st.faceCovers[f].empty() ? st.scene.emission(f) : Rgb::Zero();
             continue;
         }
         Rgb sum = Rgb::Zero();
@@ -941,6 +978,7 @@ std::vector<LinkInfo> Solver::linkInfo() const {
 std::string SolverStats::ToString() const {
     std::ostringstream s;
     s << "SolverStats(input_faces=" << inputFaces << ", skipped_faces=" << skippedFaces
+      << ", covered_faces=" << coveredFaces << ", covered_area=" << coveredArea
       << ", root_patches=" << rootPatches << ", elements=" << elements << ", leaves=" << leaves
       << ", links=" << links << ", rays=" << rays << ", iterations=" << iterations
       << ", sweeps=" << sweeps << ", seconds=" << seconds << ", link_seconds=" << linkSeconds

@@ -129,6 +129,9 @@ struct SolverState {
     int numRoots = 0;
     std::vector<int> faceFirstRoot, faceNumRoots;
     std::vector<double> faceArea;
+    // Per face, the regions other faces cover (covered.h): points there have
+    // no radiosity. Empty for most faces.
+    std::vector<std::vector<std::shared_ptr<const Region>>> faceCovers;
 
     // links[r]: the links along which element r gathers.
     std::vector<std::vector<Link>> links;

@@ -302,7 +302,8 @@ def test_sliver_strips_match_one_quad(one_quad_wall, clustering):
 def test_tiny_faces_match_the_floor_below(clustering):
     # A square of 1e-10 of the room's area, 1 mm above the floor, sees what the floor
     # sees (not the floor itself): with the floor's reflectance it has the floor's
-    # radiosity there. Measured B / floor's: unclustered [1.009, 1.017], clustered
+    # radiosity there (1 mm is within the cover gap, but it is far too small to be cut out of
+    # the floor, covered.h). Measured B / floor's: unclustered [1.009, 1.017], clustered
     # [1.004, 1.015].
     scene, wall, tiny, centres = awkward_room(CUTS)
     solver = builders.solve(scene, clustering=clustering, **SETTINGS)
@@ -493,25 +494,28 @@ def test_nearly_touching_faces_in_furnace(clustering):
     np.testing.assert_allclose(b, 1.0, atol=0.06)
 
 
-def coincident_room(gap=0.0):
+def coincident_room(gap=0.0, rug=True):
     """lit_room(8) with: a floating block added twice, the same mesh; a rug (reflectance
     0.8) in the floor's plane over [0.3, 0.7]^2, 2 x 2 quads; and a panel of two sheets at
     x = 0.5 -+ gap / 2, lit away from each other (back to back when gap = 0), 4 x 4 quads
     each. All of it is symmetric about x = 0.5, as the room and its light are. Returns the
-    scene and the first faces of: block, its copy, rug, the -x sheet, the +x sheet, end."""
+    scene and the first faces of: block, its copy, rug, the -x sheet, the +x sheet, end.
+    Without `rug` the rug is left out (its first face is then the -x sheet's)."""
     room, rho, e = lit_room(8)
     scene = _hirad.Scene()
     builders.add_arrays(scene, room, rho, e)
     first = []
     block = builders.box_mesh((0.4, 0.3, 0.85), (0.6, 0.4, 0.95), 2)
     for mesh, r in [(block, 0.6), (block, 0.6),
-                    (builders.quad_grid((0.3, 0, 0.3), (0, 0, 0.4), (0.4, 0, 0), 2, 2), 0.8),
+                    (builders.quad_grid((0.3, 0, 0.3), (0, 0, 0.4), (0.4, 0, 0), 2, 2) if rug
+                     else None, 0.8),
                     (builders.quad_grid((0.5 - gap / 2, 0.1, 0.2), (0, 0, 0.6), (0, 0.6, 0), 4,
                                         4), 0.5),
                     (builders.quad_grid((0.5 + gap / 2, 0.1, 0.2), (0, 0.6, 0), (0, 0, 0.6), 4,
                                         4), 0.5)]:
         first.append(scene.num_faces)
-        builders.add_arrays(scene, mesh, r)
+        if mesh is not None:
+            builders.add_arrays(scene, mesh, r)
     return scene, first + [scene.num_faces]
 
 
@@ -523,11 +527,12 @@ def nearest_faces(centres, candidates, points):
 
 @pytest.mark.parametrize("clustering", [False, True])
 def test_coincident_faces(clustering):
-    # Measured: the copies differ by 4.0% unclustered (relative L2; each copy's links draw
+    # Measured: the copies differ by 2.5% unclustered (relative L2; each copy's links draw
     # their own shadow rays, and the block is in the panel's partial shadow: alone in the
-    # room the copies agree to 4 digits), 0 clustered; the rug's B / rho over the floor's
-    # within 4.2%; the sheets' mirror images 0.12% / 0.37%, back to back against 2 mm
-    # apart 0.70% / 0.52% (unclustered / clustered).
+    # room the copies agree to 4 digits), 0.3% clustered; the rug's B / rho over the floor's
+    # within 1.2% / 3.2%; the sheets' mirror images 0.16% / 0.29%, back to back against 2 mm
+    # apart 0.64% / 0.72% (unclustered / clustered). The rug covers the floor under it
+    # (covered.h): the floor's irradiance there is taken from the same room without it.
     scene, (block, copy, rug, minus, plus, end) = coincident_room()
     solver = builders.solve(scene, clustering=clustering, **SETTINGS)
     b = solver.face_radiosity()
@@ -540,7 +545,9 @@ def test_coincident_faces(clustering):
     floor = np.flatnonzero(np.abs(room[:, 1]) < 1e-9)
     ids, points, w = builders.sample_mesh_rect(scene, scene.mesh_of_face(rug), (0.3, 0, 0.3),
                                                (0, 0, 0.4), (0.4, 0, 0), 2, 8)
-    under = solver.radiosity_at(nearest_faces(room, floor, points), points)[:, 0] / 0.5
+    bare = coincident_room(rug=False)[0]
+    under = builders.solve(bare, clustering=clustering, **SETTINGS).radiosity_at(
+        nearest_faces(room, floor, points), points)[:, 0] / 0.5
     rug_ratio = (b[rug:minus, 0] / 0.8) / np.bincount(ids - rug, w * under) * np.bincount(
         ids - rug, w)
     # Back-to-back sheets in the symmetric room: mirror images, the same radiosity.

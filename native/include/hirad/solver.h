@@ -18,6 +18,10 @@ namespace hirad {
 struct SolverStats {
     std::int64_t inputFaces = 0;
     std::int64_t skippedFaces = 0;  // zero-area faces, never patches
+    // Faces that another face covers in part or whole (a painting on a wall):
+    // their covered part is cut away, and its area (scene units squared).
+    std::int64_t coveredFaces = 0;
+    double coveredArea = 0;
     std::int64_t rootPatches = 0;
     std::int64_t elements = 0;  // all quadtree nodes, roots included
     std::int64_t leaves = 0;
