@@ -1024,8 +1024,8 @@ constexpr int kUpdateLeafVisibilityRays = 1;
 // mean visibility counts that darkness twice. Such a link takes the leaf's
 // own visibility of the source's light (rays to points drawn by A * B), as
 // every partly blocked cluster link does. In the closed Cornell box (a black
-// front wall) the leaves absorbed 0.970 of the emitted power at bf_epsilon
-// 3e-3 and 0.993 at 1e-4 with the links' own visibility, 1.003 and 1.000
+// front wall) the leaves absorbed 0.981 of the emitted power at bf_epsilon
+// 3e-3 and 0.992 at 1e-4 with the links' own visibility, 1.000 and 1.001
 // with the leaf's (tests/python/test_energy.py). A leaf source is uniform:
 // the link's own rays, spread over the receiver too, are the better
 // estimate there.

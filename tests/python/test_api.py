@@ -12,7 +12,8 @@ import _hirad
 import builders
 from conftest import small_room
 
-STATS_KEYS = {"input_faces", "skipped_faces", "covered_faces", "covered_area", "root_patches", "elements", "leaves", "links",
+STATS_KEYS = {"input_faces", "skipped_faces", "covered_faces", "covered_area", "root_patches",
+              "elements", "leaves", "links",
               "rays", "iterations", "sweeps", "seconds", "link_seconds", "gather_seconds",
               "ray_cpu_seconds", "last_update_seconds", "last_update_method",
               "elements_added", "links_added", "clusters",

@@ -127,18 +127,20 @@ def cornell_reflectance():
 
 
 def test_closed_cornell_box_absorbs_what_it_emits():
-    # The Cornell box closed by a front wall z = 0 of reflectance 0.001 (nearly the open
-    # box: it absorbs what would escape). Measured at bf_epsilon 3e-3 (MEDIUM), absorbed /
-    # emitted per channel: 0.970, 0.968, 0.973 while a partly blocked link from a patch with
-    # children took its own visibility at every leaf under it (refine.cpp,
-    # radiosityCorrelated: the floor's hidden and shadowed parts are dark where its rays are
-    # blocked, counted twice); 1.001, 0.998, 0.995 with the leaf's own visibility of the
-    # source's light. At 1e-4: 0.993 before, 1.001 after. The empty box (no blocks): 1.001,
-    # 0.998, 0.994 before and after.
+    # The Cornell box closed by a front wall z = 0 of reflectance 0.001, the box's opening
+    # (nearly the open box: it absorbs what would escape). Measured at bf_epsilon 3e-3
+    # (MEDIUM), absorbed / emitted per channel: 0.981, 0.979, 0.985 while a partly blocked
+    # link from a patch with children took its own visibility at every leaf under it
+    # (refine.cpp, radiosityCorrelated: the floor's hidden and shadowed parts are dark where
+    # its rays are blocked, counted twice); 1.004, 0.998, 0.998 with the leaf's own visibility
+    # of the source's light. At 1e-4: 0.992 before, 1.001 after. The empty box (no blocks):
+    # 1.012, 1.009, 1.005 before and after (the leaves' transport scales, step 4 of the
+    # README's solver, are not conservative).
     scene, _ = _hirad.load_obj(os.path.join(SCENES_DIR, "cornell_box.obj"))
-    builders.add_rect(scene, (0, 0, 0), (556, 0, 0), (0, 548.8, 0), 0.001)
+    opening = np.array([[0, 0, 0], [552.8, 0, 0], [556, 548.8, 0], [0, 548.8, 0.0]])
+    scene.add_mesh(opening, np.array([4]), np.arange(4), np.full((1, 3), 0.001))
     rho = np.vstack([cornell_reflectance(), np.full((1, 3), 0.001)])
-    solver = builders.solve(scene, bf_epsilon=3e-3, visibility_rays=16, tolerance=1e-6)
+    solver = builders.solve(scene, bf_epsilon=3e-3, visibility_rays=16, tolerance=1e-7)
     ratio = leaf_absorbed_over_emitted(solver, rho)
     print("closed Cornell box: absorbed / emitted", ratio, solver.stats()["leaves"], "leaves")
     np.testing.assert_allclose(ratio, 1.0, atol=0.01)
