@@ -93,7 +93,8 @@ bool covers(const Scene& scene, const std::vector<double>& meshArea, int front, 
         if (!(a < b * (1 - 1e-9))) return false;
     }
     outline = projectOnto(ff, fb);
-    return coveredArea(scene, back, fb, outline) > minCover;
+    const double area = coveredArea(scene, back, fb, outline);
+    return area > std::min(minCover, 1e-3 * fb.area) && area > 1e-9 * fb.area;
 }
 
 }  // namespace
@@ -113,17 +114,17 @@ std::vector<std::vector<std::vector<Vec3>>> findCovers(const Scene& scene) {
         if (frames[f].area > 0) extents.push_back((frames[f].hi - frames[f].lo).maxCoeff());
     }
     if (extents.empty()) return out;
-    // Cells of twice the median face's extent (at least 1/256 of the
-    // diagonal), so that most hold a few faces and a large face spans at
-    // most 256 a side.
     // Covers of less than the solve's smallest element (its default) are
-    // left: they change nothing it could resolve, and their cut would leave
-    // slivers around them.
+    // left where they overlap a small part of the face: they change nothing
+    // the solve could resolve, and their cut would leave slivers around them.
     double totalArea = 0;
     for (const FaceFrame& fr : frames) totalArea += fr.area;
     const double minCover = SolverSettings::minAreaFraction() * totalArea;
+    // Cells of twice the median face's extent, and of the gap (at least 1/256
+    // of the diagonal): a face's bounds, grown by half the gap, meet at most
+    // 2 a side, and a large face at most 256.
     std::nth_element(extents.begin(), extents.begin() + extents.size() / 2, extents.end());
-    const double cell = std::max(2 * extents[extents.size() / 2], diag / 256);
+    const double cell = std::max({2 * extents[extents.size() / 2], 2 * gap, diag / 256});
     const Vec3 origin = scene.boundsMin() - Vec3::Constant(gap);
     using Cell = std::array<std::int64_t, 3>;
     auto cellOf = [&](const Vec3& p) {
@@ -131,17 +132,23 @@ std::vector<std::vector<std::vector<Vec3>>> findCovers(const Scene& scene) {
                     std::int64_t(std::floor((p.y() - origin.y()) / cell)),
                     std::int64_t(std::floor((p.z() - origin.z()) / cell))};
     };
-    // (cell, face) for every cell a face's bounds, grown by the gap, meet.
-    std::vector<std::pair<Cell, int>> entries;
+    // 21 bits a coordinate: the scene spans at most 256 + 2 cells a side.
+    auto key = [](const Cell& c) {
+        return std::uint64_t(c[0]) << 42 | std::uint64_t(c[1]) << 21 | std::uint64_t(c[2]);
+    };
+    // (cell, face) for every cell that a face's bounds, grown by half the
+    // gap, meet: two faces at most the gap apart share one.
+    std::vector<std::pair<std::uint64_t, int>> entries;
     std::vector<Cell> faceLo(nf), faceHi(nf);
+    const Vec3 half = Vec3::Constant(0.5 * gap);
     for (int f = 0; f < nf; ++f) {
         if (!(frames[f].area > 0)) continue;
-        faceLo[f] = cellOf(frames[f].lo - Vec3::Constant(gap));
-        faceHi[f] = cellOf(frames[f].hi + Vec3::Constant(gap));
+        faceLo[f] = cellOf(frames[f].lo - half);
+        faceHi[f] = cellOf(frames[f].hi + half);
         for (std::int64_t x = faceLo[f][0]; x <= faceHi[f][0]; ++x) {
             for (std::int64_t y = faceLo[f][1]; y <= faceHi[f][1]; ++y) {
                 for (std::int64_t z = faceLo[f][2]; z <= faceHi[f][2]; ++z) {
-                    entries.push_back({Cell{x, y, z}, f});
+                    entries.push_back({key(Cell{x, y, z}), f});
                 }
             }
         }
@@ -151,16 +158,15 @@ std::vector<std::vector<std::vector<Vec3>>> findCovers(const Scene& scene) {
     for (size_t begin = 0; begin < entries.size();) {
         size_t end = begin;
         while (end < entries.size() && entries[end].first == entries[begin].first) ++end;
-        const Cell& here = entries[begin].first;
+        const std::uint64_t here = entries[begin].first;
         for (size_t i = begin; i < end; ++i) {
             for (size_t j = i + 1; j < end; ++j) {
                 const int a = entries[i].second, b = entries[j].second;
                 // Each pair once: in the first cell both meet.
-                bool first = true;
-                for (int k = 0; k < 3; ++k) {
-                    first = first && here[k] == std::max(faceLo[a][k], faceLo[b][k]);
-                }
-                if (!first) continue;
+                const Cell meet{std::max(faceLo[a][0], faceLo[b][0]),
+                                std::max(faceLo[a][1], faceLo[b][1]),
+                                std::max(faceLo[a][2], faceLo[b][2])};
+                if (key(meet) != here) continue;
                 if (covers(scene, meshArea, a, frames[a], b, frames[b], gap, coplanar, minCover,
                            outline)) {
                     out[b].push_back(outline);

@@ -29,9 +29,9 @@ constexpr double kCoverCosine = 0.999;
 // onto this face's plane) of the faces that cover part of it; empty for most.
 // A face covers another when it faces the same way (kCoverCosine), every
 // corner lies in front of the other's plane by at most kCoverGapFraction of
-// the scene's diagonal, and their outlines overlap by more than the solve's
-// default smallest element (SolverSettings::minAreaFraction of all faces'
-// area). Of faces in
+// the scene's diagonal, and they overlap by more than the solve's default
+// smallest element (SolverSettings::minAreaFraction of all faces' area) or
+// 1/1000 of the covered face. Of faces in
 // one plane (within 1e-6 of the diagonal) the face of the smaller mesh covers
 // the other (a decal on a wall, a rug on a floor); faces of one mesh, or of
 // meshes of equal area (a mesh added twice), do not cover each other there.

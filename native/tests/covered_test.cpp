@@ -65,6 +65,42 @@ TEST(Covers, AFaceInFrontWithinTheGapCoversOnlyWhereItOverlaps) {
     EXPECT_NEAR(area(out), 0.75, 1e-12);
 }
 
+TEST(Covers, ACoverOverAFineTessellationCoversEachTile) {
+    // A decal of 0.25 x 0.25, 1 mm up, over a floor of 16 x 16 tiles, half a tile off
+    // their grid in x: it covers 5 x 4 tiles, the outer ones by half, each tile cut on
+    // its own.
+    Scene scene;
+    std::vector<Vec3> v;
+    std::vector<int> sizes, idx;
+    for (int i = 0; i < 16; ++i) {
+        for (int j = 0; j < 16; ++j) {
+            const int base = static_cast<int>(v.size());
+            v.insert(v.end(), {{i / 16.0, j / 16.0, 0},
+                               {(i + 1) / 16.0, j / 16.0, 0},
+                               {(i + 1) / 16.0, (j + 1) / 16.0, 0},
+                               {i / 16.0, (j + 1) / 16.0, 0}});
+            sizes.push_back(4);
+            for (int k = 0; k < 4; ++k) idx.push_back(base + k);
+        }
+    }
+    scene.addMesh(v, sizes, idx, std::vector<Rgb>(256, Rgb::Constant(0.5)));
+    addFace(scene, {{0, 0, 1}, {0.01, 0, 1}, {0, 0.01, 1}});
+    addSquare(scene, 0.25 + 1 / 32.0, 0.5 + 1 / 32.0, 0.25, 0.5, 1e-3);
+    const auto covers = findCovers(scene);
+    double covered = 0;
+    int tiles = 0;
+    for (int f = 0; f < 256; ++f) {
+        if (covers[f].empty()) continue;
+        ++tiles;
+        std::vector<RootPatch> out, in;
+        ASSERT_TRUE(uncoveredFacePatches(scene, f, covers[f], out, in));
+        covered += area(in);
+        EXPECT_NEAR(area(in) + area(out), 1 / 256.0, 1e-12);
+    }
+    EXPECT_EQ(tiles, 5 * 4);
+    EXPECT_NEAR(covered, 0.0625, 1e-12);
+}
+
 TEST(Covers, FacesSideBySideFacingAwayOrTiltedCoverNothing) {
     Scene scene = wallScene();
     addSquare(scene, 1, 2, 0, 1, 0);                 // beside it, an edge shared
