@@ -325,6 +325,8 @@ py::dict statsDict(const hirad::SolverStats& s) {
     py::dict d;
     d["input_faces"] = s.inputFaces;
     d["skipped_faces"] = s.skippedFaces;
+    d["covered_faces"] = s.coveredFaces;
+    d["covered_area"] = s.coveredArea;
     d["root_patches"] = s.rootPatches;
     d["elements"] = s.elements;
     d["leaves"] = s.leaves;
@@ -990,7 +992,8 @@ Returns (K, 3) float64 radiance. Raises RuntimeError before solve().)doc")
             },
             py::arg("face_ids"), py::arg("points"),
             "(K, 3) float64: the emission alone at the points (the faces' own plus each "
-            "light's coverage there, exact as in radiosity_at). Arguments as radiosity_at.")
+            "light's coverage there, exact as in radiosity_at; 0 where another face covers the "
+            "face). Arguments as radiosity_at.")
         .def("sample_points", &samplePoints, py::arg("face_ids"), py::arg("points"),
              py::keep_alive<0, 1>(),
              R"doc(Prepared samples: the final gather at fixed points, kept current.

@@ -61,6 +61,7 @@ bool sameLink(const LinkRecord& r, int node, const Link& l) {
 struct SampleRecord {
     int face = 0;
     Vec3 point = Vec3::Zero();  // as given
+    bool covered = false;       // another face covers the point: nothing there
     int leaf = -1;              // -1: a face without patches (emission only)
     Vec3 x = Vec3::Zero();      // point on the leaf
     std::uint64_t key = 0;
@@ -186,6 +187,8 @@ void gatherSample(const RefreshContext& c, SampleRecord& s, RayCounter& counter)
     s.lights.clear();
     s.leaf = -1;
     s.maxElement = -1;
+    s.covered = coveredAt(st, s.face, s.point);
+    if (s.covered) return;
     // A face without patches, or one that reflects nothing, has its emission alone.
     if (st.faceNumRoots[s.face] == 0 || !(st.scene.reflectance(s.face).maxCoeff() > 0)) return;
     s.leaf = c.impl.reconstruction->locateLeaf(s.face, s.point);
@@ -291,6 +294,7 @@ bool relinkSample(const RefreshContext& c, SampleRecord& s, RefreshCounts& count
 }
 
 Rgb sampleRadiance(const RefreshContext& c, const SampleRecord& s) {
+    if (s.covered) return Rgb::Zero();
     const Vec3& x = s.leaf >= 0 ? s.x : s.point;
     const Rgb e = emissionAt(c.st, c.lightsOn, s.face, x);
     if (s.leaf < 0) return e;

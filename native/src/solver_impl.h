@@ -76,6 +76,10 @@ void checkPointQueries(const SolverState& st, const std::vector<int>& faces,
 Rgb emissionAt(const SolverState& st, const std::vector<std::vector<const LightRecord*>>& lightsOn,
                int f, const Vec3& x);
 
+// Whether another face covers face f at x (covered.h): nothing there, no
+// radiosity nor emission.
+bool coveredAt(const SolverState& st, int f, const Vec3& x);
+
 // The lights on each face.
 std::vector<std::vector<const LightRecord*>> lightsByFace(const SolverState& st,
                                                           const std::vector<LightRecord>& lights);

@@ -152,7 +152,8 @@ def test_change_emission_is_linear():
 @pytest.mark.parametrize("method", ["fe", "ar"])
 def test_light_edge_is_sharp_in_radiosity_at(method):
     # The emission is evaluated exactly at each point, whatever the mesh: across the light's
-    # edge the radiance jumps by the light's E, while the reflected part is continuous.
+    # edge the radiance jumps by the light's E, while the reflected part is continuous (the
+    # reconstruction's; the gather's shadow rays are jittered point by point).
     scene, face = cornell()
     s = solved(scene)
     s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method=method)
@@ -162,8 +163,10 @@ def test_light_edge_is_sharp_in_radiosity_at(method):
     inward /= np.linalg.norm(inward)
     d = 1e-3  # mm off the edge, far below any element's size
     points = np.array([mid + d * inward, mid - d * inward])
-    inside, outside = s.radiosity_at(np.full(2, face["back_wall"]), points)
+    inside, outside = s.radiosity_at(np.full(2, face["back_wall"]), points, gather=False)
     np.testing.assert_allclose(inside - outside, LIGHT, rtol=1e-3)
+    e_in, e_out = s.emission_at(np.full(2, face["back_wall"]), points)
+    np.testing.assert_array_equal(e_in - e_out, LIGHT)
 
 
 @pytest.mark.parametrize("clustering", [False, True])
@@ -188,7 +191,7 @@ def test_ar_that_only_splits_the_light_face(clustering):
     assert np.all(np.isfinite(s.face_radiosity()))
 
 
-@pytest.mark.parametrize("method, bound", [("ar", 0.02), ("fe", 0.05)])
+@pytest.mark.parametrize("method, bound", [("ar", 0.025), ("fe", 0.05)])
 def test_full_mask_equals_emitting_face(method, bound):
     scene, face = cornell()
     f = face["back_wall"]
@@ -202,8 +205,12 @@ def test_full_mask_equals_emitting_face(method, bound):
     polygon.add_light(f, corners, LIGHT, method=method)
     np.testing.assert_array_equal(s.face_radiosity(), polygon.face_radiosity())
     # And the face made to emit from scratch (naive), within the method's bound against
-    # naive (test_update_matches_naive's). Measured AR 1.9%, FE 2.6% (FE's coarse
-    # correction; 1.9% with AR's).
+    # naive (test_update_matches_naive's, AR's 2% there with room to spare). Measured AR
+    # 2.3%, FE 2.7% (FE's coarse correction). AR 1.9% and FE 2.5% before the solve's
+    # correction gave partly blocked links from sources with children the leaves' own
+    # visibility (refine.cpp, radiosityCorrelated): naive, a solve, has it for the wall's
+    # light; an update's correction keeps the links' visibility (by parts it must: its
+    # rays would depend on which lights are evaluated together).
     ref = _hirad.Solver(scene, **SETTINGS)
     ref.add_light(f, corners, LIGHT, method="naive")
     areas = face_areas(ref, scene)

@@ -157,9 +157,9 @@ def test_radiosity_at_gathers_by_default():
     faces, points = leaf_points(s, 50)
     np.testing.assert_array_equal(s.radiosity_at(faces, points),
                                   s.radiosity_at(faces, points, gather=True))
+    light_face = 6  # small_room's light quad, after the six walls: radiance 5
     e = s.emission_at(faces, points)
-    np.testing.assert_array_equal(e, 0.0)  # leaves of reflecting faces: no emission
-    light_face = 6  # small_room's light quad, after the six walls
+    np.testing.assert_array_equal(e, np.where(faces[:, None] == light_face, 5.0, 0.0))
     np.testing.assert_array_equal(s.emission_at([light_face], [[0.5, 0.999, 0.5]]), [[5, 5, 5]])
 
 
