@@ -159,7 +159,7 @@ def test_radiosity_at_gathers_by_default():
                                   s.radiosity_at(faces, points, gather=True))
     light_face = 6  # small_room's light quad, after the six walls: radiance 5
     e = s.emission_at(faces, points)
-    np.testing.assert_array_equal(e, np.where(faces[:, None] == light_face, 5.0, 0.0) + 0 * e)
+    np.testing.assert_array_equal(e, np.repeat(np.where(faces == light_face, 5.0, 0.0)[:, None], 3, axis=1))
     np.testing.assert_array_equal(s.emission_at([light_face], [[0.5, 0.999, 0.5]]), [[5, 5, 5]])
 
 
