@@ -1002,11 +1002,11 @@ face_ids, points: as radiosity_at. Gathers the points now (as radiosity_at with
 gather=True) and keeps each link's weights, so that after add_light,
 edit_lights, remove_light or set_light_emission (any method) radiance()
 refreshes them by a sparse product over the new radiosities: a link still
-there keeps its weights, a new one (AR's refinement) is gathered from the
-point, and every point again after a naive update or solve(). A light added
-after a point's gather reaches it through the radiosities (its mean coverage
-of the source's elements) until the point is gathered again (regather());
-a point's own emission is always exact. Returns a SamplePoints.)doc")
+there keeps its weights; a new one (AR's refinement), and one to an element
+of a face that got a new light (its exact coverage, rays drawn by its light),
+is gathered from the point; every point is gathered again after a naive
+update or solve(). A point's own emission is always exact.
+Returns a SamplePoints.)doc")
         .def(
             "face_radiosity",
             [](PySolver& s) {

@@ -79,6 +79,10 @@ double lightFormFactor(const Element& at, const Element& source, const LightReco
 
 double lightPartWeight(const SolverState& st, const Element& at, const Link& l, double f,
                        const LightRecord& light) {
+    // Wholly in or out of the light, the source's parts all emit it alike:
+    // their mean is exact.
+    const Element& src = st.elements[l.source];
+    if (light.region->classify(src.corners, src.numCorners) != Overlap::kPartial) return 0;
     auto coverage = [&](int e) {
         const Element& el = st.elements[e];
         return light.region->coverage(el.corners, el.numCorners);

@@ -46,6 +46,7 @@ struct LinkRecord {
     int node;    // the list it is on (an element, or ~cluster)
     int source;  // with formFactor, what identifies the link on that list
     float formFactor;
+    float visibility;  // from the point (none for a dark record)
     int numTerms;
     int numLights;
     bool dark;
@@ -67,6 +68,7 @@ struct SampleRecord {
     std::uint64_t key = 0;
     std::uint64_t generation = 0, folds = 0;
     int maxElement = -1;  // the largest element id the records read
+    int lightsSeen = 0;   // the lights it has weights for: ids below this
     std::vector<LinkRecord> links;
     std::vector<Term> terms;
     std::vector<LightTerm> lights;
@@ -173,7 +175,7 @@ void gatherLink(const RefreshContext& c, const SampleRecord& s, const Element& a
     }
     for (const auto& [id, w] : lightWeights) lights.push_back({id, float(v * w)});
     maxElement = std::max(maxElement, l.source);
-    links.push_back({node, l.source, l.formFactor, static_cast<int>(light.terms.size()),
+    links.push_back({node, l.source, l.formFactor, float(v), static_cast<int>(light.terms.size()),
                      static_cast<int>(lightWeights.size()), dark});
 }
 
@@ -182,6 +184,7 @@ void gatherSample(const RefreshContext& c, SampleRecord& s, RayCounter& counter)
     const SolverState& st = c.st;
     s.generation = c.impl.generation;
     s.folds = c.impl.folds;
+    s.lightsSeen = c.impl.nextLightId;
     s.links.clear();
     s.terms.clear();
     s.lights.clear();
@@ -216,14 +219,38 @@ bool recordsValid(const RefreshContext& c, const SampleRecord& s) {
     return s.leaf < static_cast<int>(c.st.elements.size()) && c.st.elements[s.leaf].leaf();
 }
 
+// Whether a light added since sample s's gather lies on element source's
+// face: the link's light then changed in kind, not only in amount.
+bool lightNewOn(const RefreshContext& c, const SampleRecord& s, int source) {
+    if (isCluster(source)) return false;
+    for (const LightRecord* lr : c.lightsOn[c.st.elements[source].face]) {
+        if (lr->id >= s.lightsSeen) return true;
+    }
+    return false;
+}
+
+// Whether a light added since sample s's gather lies on the face of one of
+// its element sources (see relinkSample).
+bool newLightOnSources(const RefreshContext& c, const SampleRecord& s) {
+    if (s.lightsSeen >= c.impl.nextLightId) return false;
+    for (const LinkRecord& r : s.links) {
+        if (!r.dark && lightNewOn(c, s, r.source)) return true;
+    }
+    return false;
+}
+
 // Brings sample s's records up to the current links: a link still on its
-// list keeps its records (a dark one that has light now is gathered), a new
-// one is gathered, one gone is dropped. Returns whether anything changed.
+// list keeps its records, but for a dark one that has light now and one
+// from an element source on whose face a light was added since (its rays
+// went where the light was, and the new light's exact coverage needs its
+// weights): those are gathered again, as a new link is; one gone is
+// dropped. Returns whether any link was gathered.
 bool relinkSample(const RefreshContext& c, SampleRecord& s, RefreshCounts& counts,
                   RayCounter& counter) {
     const SolverState& st = c.st;
-    // The fast path: every list as it was, no dark record lit.
-    bool same = true;
+    const bool newLights = newLightOnSources(c, s);
+    // The fast path: every list as it was, no dark record lit, no new light.
+    bool same = !newLights;
     {
         size_t r = 0, t = 0, g = 0;
         forEachChainList(st, s.leaf, [&](int node, const std::vector<Link>& list) {
@@ -243,7 +270,10 @@ bool relinkSample(const RefreshContext& c, SampleRecord& s, RefreshCounts& count
                 t += rec.numTerms, g += rec.numLights;
             }
         });
-        if (same && r == s.links.size()) return false;
+        if (same && r == s.links.size()) {
+            s.lightsSeen = c.impl.nextLightId;
+            return false;
+        }
     }
     // Where each old record's terms start.
     std::vector<size_t> termAt(s.links.size() + 1, 0), lightAt(s.links.size() + 1, 0);
@@ -260,16 +290,18 @@ bool relinkSample(const RefreshContext& c, SampleRecord& s, RefreshCounts& count
     int maxElement = s.leaf;
     const Element at = gatherPointElement(st, st.elements[s.leaf], s.x);
     size_t from = 0;  // old records of lists before this one are passed
+    const std::int64_t gatheredBefore = counts.linksGathered;
     forEachChainList(st, s.leaf, [&](int node, const std::vector<Link>& list) {
         size_t end = from;
         while (end < s.links.size() && s.links[end].node == node) ++end;
         for (const Link& l : list) {
             size_t r = from;
             while (r < end && !sameLink(s.links[r], node, l)) ++r;
-            const bool kept = r < end && !(s.links[r].dark &&
-                                           termsLight(c, &s.terms[termAt[r]], s.links[r].numTerms,
-                                                      &s.lights[lightAt[r]], s.links[r].numLights)
-                                                   .maxCoeff() > 0);
+            const bool kept =
+                r < end && !(newLights && lightNewOn(c, s, l.source)) &&
+                !(s.links[r].dark && termsLight(c, &s.terms[termAt[r]], s.links[r].numTerms,
+                                                &s.lights[lightAt[r]], s.links[r].numLights)
+                                             .maxCoeff() > 0);
             if (!kept) {
                 gatherLink(c, s, at, node, l, links, terms, lights, counter, maxElement);
                 ++counts.linksGathered;
@@ -290,7 +322,8 @@ bool relinkSample(const RefreshContext& c, SampleRecord& s, RefreshCounts& count
     s.terms.swap(terms);
     s.lights.swap(lights);
     s.maxElement = maxElement;
-    return true;
+    s.lightsSeen = c.impl.nextLightId;
+    return counts.linksGathered > gatheredBefore;
 }
 
 Rgb sampleRadiance(const RefreshContext& c, const SampleRecord& s) {

@@ -2,11 +2,10 @@
 
 The reference is always a fresh gather of the same points (radiosity_at, gather=True) after
 the same updates. Where no shadow rays are cast (visibility_rays 0), the two differ only by
-the light of lights added after the samples' gather (through the radiosities, at their mean
-coverage of the sources' elements) and by the near clusters' expansion budget (1e-4 of the
-irradiance); with rays, also by the visibility of links whose sources' light changed (the
-rays go where the light was). The direct-light figures are checked against Lambert's
-formula (builders.lambert_ff).
+the near clusters' expansion budget (1e-4 of the irradiance); with rays, also by the
+visibility of kept links whose sources' light changed by the bounces alone (their rays go
+where the light was). The direct-light figures are checked against Lambert's formula
+(builders.lambert_ff).
 """
 
 import numpy as np
@@ -84,14 +83,13 @@ def test_a_new_light_reaches_the_samples(method, rays):
     got = pts.radiance()
     fresh = s.radiosity_at(faces, points, gather=True)
     stats = pts.stats()
-    if method == "ar":
-        assert stats["relinked"] > 0 and stats["links_gathered"] > 0
-    else:
-        assert stats["relinked"] == 0
-    # The new lights bring a few percent more light; the samples follow to within their
-    # mean coverage of the sources (measured 1.4e-3 / 3.6e-3 FE, 3e-4 / 1.4e-3 AR) ...
+    # The links to the lit walls' elements are gathered again (AR's new links too), the
+    # others keep their weights: the samples follow the fresh gather (measured, no rays /
+    # 16 rays: FE 2e-6 / 1e-3, AR 2e-6 / 1.6e-3) ...
+    assert stats["relinked"] > 0 and stats["links_gathered"] > 0
+    assert stats["links_gathered"] < 0.5 * stats["links"]
     assert rel_l2(fresh, before) > 0.05
-    assert rel_l2(got, fresh) < 0.01
+    assert rel_l2(got, fresh) < (1e-4 if rays == 0 else 5e-3)
     # ... and a regather gives the fresh gather again.
     pts.regather()
     np.testing.assert_allclose(pts.radiance(), fresh, rtol=1e-5, atol=1e-8 * fresh.max())

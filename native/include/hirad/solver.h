@@ -108,12 +108,13 @@ class Solver;
 // lights on element sources (light id, coefficient). radiance() then takes
 // the current radiosities and emissions: a link still there keeps its
 // weights; a new one (AR's refinement, a receiver split) is gathered from
-// the point with its shadow rays; a sample whose leaf split, or whose
-// elements a fold removed, and every sample after a new solution (solve,
-// naive) is gathered again whole. A light added after a sample's gather
-// reaches it through the radiosities (its mean coverage of the source's
-// parts) until the sample is gathered again; a point's own emission is
-// always exact. Holds a pointer to its solver: destroy it first.
+// the point with its shadow rays, and so is a link to an element on whose
+// face a light was added since (the new light's exact coverage, and rays
+// drawn by the new light: a cluster source's keep theirs); a sample whose
+// leaf split, or
+// whose elements a fold removed, and every sample after a new solution
+// (solve, naive) is gathered again whole. A point's own emission is always
+// exact. Holds a pointer to its solver: destroy it first.
 class SamplePoints {
   public:
     ~SamplePoints();
