@@ -7,8 +7,8 @@ quadrilateral light of radiance (8, 8, 6) appears on the back wall, then a penta
 right wall. What a user sees is the light at the points it looks at (texels, vertices,
 probes), so each method is timed up to those points' new values, final-gathered:
 
-- naive: a fresh solve with the lights (addLight(naive)), then a gather of the points
-  (radiosity_at, gather=True);
+- naive: a fresh solve with the lights (add_light(naive), the last one timed), then a
+  gather of the points (radiosity_at, gather=True);
 - AR, FE: the update of a solved solver (add_light), then the refresh of the points'
   prepared samples (SamplePoints.radiance(): a sparse product, new links gathered alone).
 
@@ -60,9 +60,11 @@ def main():
         best, values = float("inf"), None
         for _ in range(1 if seed else args.repeat):
             s = _hirad.Solver(scene, seed=seed)
-            start = time.perf_counter()
-            for f, polygon in steps[:step]:
+            for f, polygon in steps[:step - 1]:
                 s.add_light(f, polygon, LIGHT, "naive")
+            start = time.perf_counter()  # the last light's solve, as bench_dynamic times it
+            f, polygon = steps[step - 1]
+            s.add_light(f, polygon, LIGHT, "naive")
             values = s.radiosity_at(faces, points, gather=True)
             best = min(best, time.perf_counter() - start)
         return best, values, s

@@ -228,7 +228,7 @@ def run(args):
     lit_faces = {light["face"] for light in naive.solver.lights()}
     others = weight * ~np.isin(face_id, list(lit_faces))
     emission = naive.exported.emission[face_id]  # exact off the lit faces
-    reference = naive.solver.radiosity_at(face_id, points)
+    reference = naive.solver.radiosity_at(face_id, points, gather=False)
     reference_gathered = naive.solver.radiosity_at(face_id, points, gather=True)
     print()
     print(f"HiRad on {os.path.basename(sample)}: {naive.exported.num_faces} faces, painted "
@@ -246,7 +246,7 @@ def run(args):
             print(f"{step:<11} {seconds:>9.3f} {solver_seconds:>9.3f} {elements:>9,d} "
                   f"{links:>9,d}")
             continue
-        values = result.solver.radiosity_at(face_id, points)
+        values = result.solver.radiosity_at(face_id, points, gather=False)
         error_all = relative_l2(values, reference, weight)
         error_others = relative_l2(values, reference, others)
         error_reflected = relative_l2(values - emission, reference - emission, others)
@@ -258,7 +258,8 @@ def run(args):
               f"{error_gathered:>8.3%} {naive_seconds / seconds:>7.1f}x")
     print("seconds: hirad.update_lights, wall clock; solver s: the solver's own time (AR, FE: "
           "stats()['last_update_seconds']; naive and base: the solve's); errors: relative L2 "
-          "against naive of radiosity_at on all faces (L2 all), on the faces without a "
+          "against naive of radiosity_at's reconstruction (gather=False) on all faces (L2 "
+          "all), on the faces without a "
           "painted light (others), and of the reflected part B - E there (reflect.; gathered: "
           "both final-gathered at the points); "
           "speed-up: naive's seconds / the row's")

@@ -1,6 +1,7 @@
 """Solver results -> Blender data: the `hirad_radiosity` color attribute (FLOAT_COLOR, CORNER).
 
-Each corner gets `solver.radiosity_at` (outgoing radiance, emission included, linear,
+Each corner gets `solver.radiosity_at` (the final gather at the point: outgoing radiance,
+emission included, linear,
 W sr^-1 m^-2) at the corner moved slightly into its own face
 (`scene_data.nudged_corner_points`), so a hard edge keeps each face's own value. Only the
 attribute `hirad_radiosity` is created or written; no other attribute is touched.
