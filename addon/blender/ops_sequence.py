@@ -280,7 +280,10 @@ class LightmapWriter:
         prepared = self._prepared_maps.get(name)
         if prepared is None or prepared[0] != key:
             block = core_lightmap.GATHER_MODES[self.options.gather]["block"]
-            prepared = (key, core_lightmap.PreparedLightmap(solver, samples, block))
+            # The sun's masks are new lights at every frame: their light reaches the
+            # texels through the radiosities (a sparse product), not by new rays.
+            prepared = (key, core_lightmap.PreparedLightmap(solver, samples, block,
+                                                            exact_new_lights=False))
             self._prepared_maps[name] = prepared
         return prepared[1]
 

@@ -467,14 +467,15 @@ struct PySamplePoints {
     PySolver* solver = nullptr;
 };
 
-PySamplePoints samplePoints(PySolver& self, py::handle faceIds, py::handle points) {
+PySamplePoints samplePoints(PySolver& self, py::handle faceIds, py::handle points,
+                            bool exactNewLights) {
     const auto [faces, pts] = pointQuery(self, faceIds, points, "sample_points");
     BusyGuard guard(self);
     requireSolved(self, "sample_points");
     PySamplePoints out;
     out.solver = &self;
     py::gil_scoped_release release;
-    out.samples = self.solver->samplePoints(faces, pts);
+    out.samples = self.solver->samplePoints(faces, pts, -1, exactNewLights);
     return out;
 }
 
@@ -995,7 +996,7 @@ Returns (K, 3) float64 radiance. Raises RuntimeError before solve().)doc")
             "light's coverage there, exact as in radiosity_at; 0 where another face covers the "
             "face). Arguments as radiosity_at.")
         .def("sample_points", &samplePoints, py::arg("face_ids"), py::arg("points"),
-             py::keep_alive<0, 1>(),
+             py::arg("exact_new_lights") = true, py::keep_alive<0, 1>(),
              R"doc(Prepared samples: the final gather at fixed points, kept current.
 
 face_ids, points: as radiosity_at. Gathers the points now (as radiosity_at with
@@ -1006,7 +1007,10 @@ there keeps its weights; a new one (AR's refinement), and one to an element
 of a face that got a new light (its exact coverage, rays drawn by its light),
 is gathered from the point; every point is gathered again after a naive
 update or solve(). A point's own emission is always exact.
-Returns a SamplePoints.)doc")
+exact_new_lights=False: a light added later reaches the points through the
+radiosities alone (its mean coverage of the sources' elements; the links'
+rays kept), a sparse product even then: for sequences whose lights change
+at every frame. Returns a SamplePoints.)doc")
         .def(
             "face_radiosity",
             [](PySolver& s) {

@@ -77,6 +77,7 @@ struct SampleRecord {
 struct SamplePoints::Data {
     std::vector<SampleRecord> samples;
     int rays = 0;
+    bool exactNewLights = true;
     std::uint64_t revision = 0;
     bool fresh = false;  // radiance holds the values of `revision`
     std::vector<Rgb> radiance;
@@ -97,6 +98,7 @@ struct RefreshContext {
     // The radiosities the terms read, compact: a refresh reads millions.
     std::vector<Eigen::Array3f> elementValue, clusterValue;
     int rays = 0;
+    bool exactNewLights = true;
     mutable std::once_flag samplingOnce;
     mutable LightSampling sampling;
     const LightSampling& lightSampling() const {
@@ -248,7 +250,7 @@ bool newLightOnSources(const RefreshContext& c, const SampleRecord& s) {
 bool relinkSample(const RefreshContext& c, SampleRecord& s, RefreshCounts& counts,
                   RayCounter& counter) {
     const SolverState& st = c.st;
-    const bool newLights = newLightOnSources(c, s);
+    const bool newLights = c.exactNewLights && newLightOnSources(c, s);
     // The fast path: every list as it was, no dark record lit, no new light.
     bool same = !newLights;
     {
@@ -350,6 +352,7 @@ void SamplePoints::refresh(bool whole) {
     const Solver::Impl& impl = *solver_->impl_;
     const SolverState& st = impl.solvedState();
     RefreshContext c(st, impl, data_->rays);
+    c.exactNewLights = data_->exactNewLights;
     std::vector<SampleRecord>& samples = data_->samples;
     data_->radiance.resize(samples.size());
     std::atomic<std::int64_t> regathered{0}, relinked{0}, linksGathered{0};
@@ -409,8 +412,8 @@ SamplePoints::Stats SamplePoints::stats() const {
 }
 
 std::unique_ptr<SamplePoints> Solver::samplePoints(const std::vector<int>& faces,
-                                                   const std::vector<Vec3>& points,
-                                                   int raysPerLink) const {
+                                                   const std::vector<Vec3>& points, int raysPerLink,
+                                                   bool exactNewLights) const {
     const SolverState& st = impl_->solvedState();
     checkPointQueries(st, faces, points, "sample_points");
     if (raysPerLink < -1 || raysPerLink > 256) {
@@ -419,6 +422,7 @@ std::unique_ptr<SamplePoints> Solver::samplePoints(const std::vector<int>& faces
     }
     auto data = std::make_unique<SamplePoints::Data>();
     data->rays = raysPerLink < 0 ? st.settings.visibilityRays : raysPerLink;
+    data->exactNewLights = exactNewLights;
     data->samples.resize(faces.size());
     for (size_t i = 0; i < faces.size(); ++i) {
         data->samples[i].face = faces[i];

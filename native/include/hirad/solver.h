@@ -202,10 +202,14 @@ class Solver {
                                 const std::vector<Vec3>& points) const;
 
     // Prepared samples at the points (checked as gatherAt checks them),
-    // gathered now; see SamplePoints.
+    // gathered now; see SamplePoints. exactNewLights false: a light added
+    // later reaches the samples through the radiosities alone (its mean
+    // coverage of the sources' parts, the rays kept), a sparse product even
+    // then: for sequences whose lights change at every frame.
     std::unique_ptr<SamplePoints> samplePoints(const std::vector<int>& faces,
                                                const std::vector<Vec3>& points,
-                                               int raysPerLink = -1) const;
+                                               int raysPerLink = -1,
+                                               bool exactNewLights = true) const;
 
     // Area-weighted mean outgoing radiance per input face (F entries; skipped
     // faces get their emission). This and the other queries throw
