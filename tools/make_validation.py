@@ -207,7 +207,7 @@ def save_reference(fields, directory=DATA_DIR):
     (P of them): points (P, 3) world m, face_id (P,) solver face, object_index (P,) into
     objects (the export's sources) and polygon (P,) the polygon of that object's evaluated
     mesh, weight (P,) m^2 of surface the point stands for, band (P,) within 3 cm of an
-    emitter's edge, reference (P, 3) Cycles' B - E (W sr^-1 m^-2; the mean of the two bakes),
+    emitter's edge or the direct sun's (validation.edge_band), reference (P, 3) Cycles' B - E (W sr^-1 m^-2; the mean of the two bakes),
     half_difference (P, 3) bake seed 0 - bake seed 1, emission (P, 3) HiRad's E there (the
     faces' and the painted lights'), sun (P, 3) HiRad's direct sun there. Per exported face
     (F): face_centroid, face_area, face_reflectance, face_emission. And: state, description,

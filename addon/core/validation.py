@@ -12,7 +12,8 @@ B - E needs the emission at each point: the faces' own plus every painted light'
 solver evaluates it (Solver::radiosityAt takes the light's coverage at the point, not the
 element's mean): `light_emission_at` evaluates core.lights.DesiredLight lists the same way.
 The edge band (`edge_band`) holds the points near an emitter's edge, where a point's emission
-jumps and a millimetre of disagreement about the edge's place is a large error in B - E.
+jumps and a millimetre of disagreement about the edge's place is a large error in B - E, and
+near the edge of the direct sun's patch, where B - E itself jumps.
 
 Blender-free (numpy only) so that pytest checks it without Blender and the Blender tests and
 tools/make_validation.py use the same code.
@@ -253,8 +254,11 @@ def edge_band(exported, lights: Sequence, face_id, points, width=EDGE_BAND,
     emitter: a face of `exported` with emission, a polygon light's polygon, the border of a
     mask light's support (coverage > 0). Points inside a stencil (source 'stencil') are in the
     band too: a renderer that models the stencil as a surface in front of the wall shadows
-    the wall there. The sun's lights are not emitters and make no band. Edges are sampled
-    every `spacing` (mask borders at their texel centres, the band widened by a texel)."""
+    the wall there. The sun's lights (masks, source 'sun') make a band alike: the direct sun
+    is reflected light, but it jumps at the sunlit patch's edge as an emitter's emission
+    does, and HiRad has it per texel of `sun_texel_size` where a renderer has it per point.
+    Edges are sampled every `spacing` (mask borders at their texel centres, the band widened
+    by a texel)."""
     face_id = np.asarray(face_id, np.int64)
     points = np.asarray(points, float)
     samples = [np.zeros((0, 3))]
@@ -262,8 +266,6 @@ def edge_band(exported, lights: Sequence, face_id, points, width=EDGE_BAND,
         samples.append(_polygon_edge_samples(_face_corners(exported, face), spacing))
     band = np.zeros(len(points), bool)
     for light in lights:
-        if light.source == SUN_SOURCE:
-            continue
         corners = _face_corners(exported, light.face)
         if light.kind == "polygon":
             samples.append(_polygon_edge_samples(light.polygon, spacing))

@@ -120,3 +120,16 @@ def test_edge_band_covers_a_stencil_and_its_rim_and_a_masks_border():
     points = np.array([[0.45, 0.5, 0], [0.48, 0.5, 0], [0.75, 0.5, 0]])
     assert validation.edge_band(scene, [light], [0, 0, 0], points).tolist() == \
         [False, True, False]
+
+
+def test_edge_band_covers_the_direct_suns_patch_border():
+    # The direct sun jumps at its patch's edge as an emitter's emission does: a sun mask lit
+    # in its right half makes the same band as a painted mask (x = 0.48 in, 0.45 and 0.75 out).
+    scene = unit_square_scene()
+    mask = np.zeros((100, 100))
+    mask[:, 50:] = 1.0
+    sun = DesiredLight(0, "mask", [1.0, 1.0, 1.0], mask=mask,
+                       uvs=[[0, 0], [1, 0], [1, 1], [0, 1]], source="sun")
+    points = np.array([[0.45, 0.5, 0], [0.48, 0.5, 0], [0.75, 0.5, 0]])
+    assert validation.edge_band(scene, [sun], [0, 0, 0], points).tolist() == \
+        [False, True, False]
