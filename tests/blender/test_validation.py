@@ -42,15 +42,15 @@ BOUNDS = {
     ("office", "NAIVE"): (0.019, 0.041, 0.016),  # 1.36%, 3.02%, 0.9945
     ("office", "AR"): (0.029, 0.081, 0.033),  # 2.39%, 7.02%, 0.9773
     ("office", "FE"): (0.029, 0.080, 0.032),  # 2.34%, 6.98%, 0.9781
-    ("window_room", "NAIVE"): (0.074, 0.085, 0.022),  # 6.82%, 7.48%, 1.0115
-    ("window_room", "AR"): (0.074, 0.093, 0.025),  # 6.87%, 8.20%, 0.9854
-    ("window_room", "FE"): (0.074, 0.093, 0.025),  # 6.84%, 8.21%, 1.0147
+    ("window_room", "NAIVE"): (0.020, 0.046, 0.022),  # 1.46%, 3.54%, 1.0115
+    ("window_room", "AR"): (0.023, 0.061, 0.025),  # 1.72%, 5.01%, 0.9854
+    ("window_room", "FE"): (0.021, 0.061, 0.025),  # 1.56%, 5.01%, 1.0147
 }
 # AR and FE against NAIVE on the reflected light, both final-gathered, per painted state.
 UPDATE_BOUNDS = {
     "cornell_painted": {"AR": 0.026, "FE": 0.030},  # 2.27%, 2.69%
     "office": {"AR": 0.021, "FE": 0.021},  # 1.79%, 1.74%
-    "window_room": {"AR": 0.012, "FE": 0.009},  # 0.82%, 0.54%
+    "window_room": {"AR": 0.012, "FE": 0.009},  # 0.86%, 0.57%
 }
 # The references' noise (rel. L2 of the mean of the two bakes, outside the band).
 NOISE_BOUND = 0.02
