@@ -1238,34 +1238,37 @@ LightSampling radiositySampling(const SolverState& st) {
     return lightSampling(st, [&](int e) -> const Rgb& { return st.elements[e].radiosity; });
 }
 
-Rgb pointLinkLight(const SolverState& st, const Element& at, const Element& leaf, const Link& l,
-                   double* formFactor) {
+namespace {
+
+// pointLinkLight for the node values value(node): an Rgb, or a LinearLight.
+template <class Value>
+auto pointLinkLightOf(const SolverState& st, const Element& at, const Element& leaf, const Link& l,
+                      double* formFactor, const Value& value)
+    -> std::decay_t<decltype(value(l.source))> {
     if (isCluster(l.source)) {
-        auto radiosity = [&](int node) -> const Rgb& { return nodeRadiosity(st, node); };
         auto every = [](int) { return true; };
         const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
-        return clusterLightAt(st, at, 0.0, budget, l.source, radiosity, every);
+        return clusterLightAt(st, at, 0.0, budget, l.source, value, every);
     }
     const Element& src = st.elements[l.source];
     const double f =
         pointToPolygonFormFactor(at.centroid, at.normal, src.corners, src.numCorners, src.normal);
     if (formFactor) *formFactor = f;
-    return exactFrom(st, at, l, f);
+    return exactFromValues(st, at, l, f, value);
+}
+
+}  // namespace
+
+Rgb pointLinkLight(const SolverState& st, const Element& at, const Element& leaf, const Link& l,
+                   double* formFactor) {
+    auto radiosity = [&](int node) -> const Rgb& { return nodeRadiosity(st, node); };
+    return pointLinkLightOf(st, at, leaf, l, formFactor, radiosity);
 }
 
 LinearLight pointLinkLinearLight(const SolverState& st, const Element& at, const Element& leaf,
                                  const Link& l, double* formFactor) {
     auto node = [&](int n) { return LinearLight::of(n, nodeRadiosity(st, n)); };
-    if (isCluster(l.source)) {
-        auto every = [](int) { return true; };
-        const double budget = kClusterPartError * leaf.irradiance.maxCoeff();
-        return clusterLightAt(st, at, 0.0, budget, l.source, node, every);
-    }
-    const Element& src = st.elements[l.source];
-    const double f =
-        pointToPolygonFormFactor(at.centroid, at.normal, src.corners, src.numCorners, src.normal);
-    if (formFactor) *formFactor = f;
-    return exactFromValues(st, at, l, f, node);
+    return pointLinkLightOf(st, at, leaf, l, formFactor, node);
 }
 
 double pointLinkWeighted(const SolverState& st, const Element& at, const Link& l, double f,

@@ -449,17 +449,22 @@ def test_gathered_bake_of_a_floor_under_a_square_light_is_rho_e_f():
     np.testing.assert_array_equal(values[:, 1], values[:, 0])
 
 
+def box_quads(scene, walls):
+    """(quads (Q, 4, 3), face ids (Q,)) of the lit box's walls, 3 x 3 quads a wall."""
+    quads, ids = [], []
+    for o, u, v, mesh in walls.values():
+        quads.append(rect_quads(o, u, v, 3))
+        ids.append(builders.mesh_faces(scene, mesh))
+    return np.concatenate(quads), np.concatenate(ids)
+
+
 def test_gather_plan_interpolates_within_a_face_and_matches_the_full_gather(box):
     # The lit box's walls of 3 x 3 quads, one island a quad: an interpolated texel's
     # corners lie on its own face, its weights are bilinear, and the image is within the
     # plan's tolerance of gathering every texel (relative L2 measured 2.8e-3, with the
     # per-texel gather's ray noise in it).
     scene, walls, light, solver = box
-    quads, ids = [], []
-    for o, u, v, mesh in walls.values():
-        quads.append(rect_quads(o, u, v, 3))
-        ids.append(builders.mesh_faces(scene, mesh))
-    quads, ids = np.concatenate(quads), np.concatenate(ids)
+    quads, ids = box_quads(scene, walls)
     uv, world, local = builders.atlas_triangles(quads, 1, 256, cols=8)
     s = lightmap.texel_samples(uv, world, ids[local], 256, 256)
     plan, gathered, recon = lightmap.gather_plan(solver, s)
@@ -481,11 +486,7 @@ def test_gather_plan_interpolates_within_a_face_and_matches_the_full_gather(box)
 
 def test_bake_box_of_quads(box):
     scene, walls, light, solver = box
-    quads, ids = [], []
-    for o, u, v, mesh in walls.values():
-        quads.append(rect_quads(o, u, v, 3))
-        ids.append(builders.mesh_faces(scene, mesh))
-    quads, ids = np.concatenate(quads), np.concatenate(ids)
+    quads, ids = box_quads(scene, walls)
     uv, world, local = builders.atlas_triangles(quads, 1, 200, cols=8)
     s = lightmap.texel_samples(uv, world, ids[local], 200, 200)
     # The smooth reconstruction: its spread bounds the quadrature error below (the gather's
