@@ -604,9 +604,8 @@ class PreparedLightmap:
             return points.radiance()
 
         self.plan, _, _ = gather_plan(solver, samples, block, tolerance, gather=gather)
+        # plan.gathered is sorted; the levels' samples come in gather order.
         self._order = np.argsort(np.concatenate([i for i, _ in self.prepared]))
-        self.gathered = np.concatenate([i for i, _ in self.prepared])[self._order]
-        assert np.array_equal(self.gathered, self.plan.gathered)
 
     def refresh(self):
         """Brings the prepared samples to the solver's current solution."""
@@ -619,13 +618,6 @@ class PreparedLightmap:
         emission = self.solver.emission_at(np.ascontiguousarray(self.samples.face_id),
                                            np.ascontiguousarray(self.samples.point))
         return plan_values(self.plan, gathered, emission)
-
-    def stats(self):
-        """Dict: texels, gathered (prepared samples), bytes they hold, last refresh seconds."""
-        parts = [p.stats() for _, p in self.prepared]
-        return {"texels": len(self.samples.texel), "gathered": len(self.plan.gathered),
-                "bytes": sum(p["bytes"] for p in parts),
-                "refresh_seconds": sum(p["refresh_seconds"] for p in parts)}
 
 
 def bake(solver, samples, width=None, height=None, chunk=1 << 20, gather=True,

@@ -46,7 +46,6 @@ struct LinkRecord {
     int node;    // the list it is on (an element, or ~cluster)
     int source;  // with formFactor, what identifies the link on that list
     float formFactor;
-    float visibility;  // from the point (none for a dark record)
     int numTerms;
     int numLights;
     bool dark;
@@ -177,7 +176,7 @@ void gatherLink(const RefreshContext& c, const SampleRecord& s, const Element& a
     }
     for (const auto& [id, w] : lightWeights) lights.push_back({id, float(v * w)});
     maxElement = std::max(maxElement, l.source);
-    links.push_back({node, l.source, l.formFactor, float(v), static_cast<int>(light.terms.size()),
+    links.push_back({node, l.source, l.formFactor, static_cast<int>(light.terms.size()),
                      static_cast<int>(lightWeights.size()), dark});
 }
 
@@ -416,12 +415,8 @@ std::unique_ptr<SamplePoints> Solver::samplePoints(const std::vector<int>& faces
                                                    bool exactNewLights) const {
     const SolverState& st = impl_->solvedState();
     checkPointQueries(st, faces, points, "sample_points");
-    if (raysPerLink < -1 || raysPerLink > 256) {
-        throw InvalidInput("sample_points: rays per link " + std::to_string(raysPerLink) +
-                           " outside [-1, 256]");
-    }
     auto data = std::make_unique<SamplePoints::Data>();
-    data->rays = raysPerLink < 0 ? st.settings.visibilityRays : raysPerLink;
+    data->rays = gatherRays(st, raysPerLink, "sample_points");
     data->exactNewLights = exactNewLights;
     data->samples.resize(faces.size());
     for (size_t i = 0; i < faces.size(); ++i) {

@@ -758,6 +758,14 @@ Rgb emissionAt(const SolverState& st, const std::vector<std::vector<const LightR
     return e;
 }
 
+int gatherRays(const SolverState& st, int raysPerLink, const std::string& call) {
+    if (raysPerLink < -1 || raysPerLink > 256) {
+        throw InvalidInput(call + ": rays per link " + std::to_string(raysPerLink) +
+                           " outside [-1, 256]");
+    }
+    return raysPerLink < 0 ? st.settings.visibilityRays : raysPerLink;
+}
+
 bool coveredAt(const SolverState& st, int f, const Vec3& x) {
     for (const auto& r : st.faceCovers[f]) {
         if (r->coverageAt(x) > 0) return true;
@@ -841,11 +849,7 @@ std::vector<Rgb> Solver::gatherAt(const std::vector<int>& faces, const std::vect
                                   int raysPerLink) const {
     const SolverState& st = impl_->solvedState();
     checkPointQueries(st, faces, points, "radiosity_at (gather)");
-    if (raysPerLink < -1 || raysPerLink > 256) {
-        throw InvalidInput("radiosity_at (gather): rays per link " + std::to_string(raysPerLink) +
-                           " outside [-1, 256]");
-    }
-    const int rays = raysPerLink < 0 ? st.settings.visibilityRays : raysPerLink;
+    const int rays = gatherRays(st, raysPerLink, "radiosity_at (gather)");
     const auto lightsOn = lightsByFace(st, impl_->lights);
     // Where the shadow rays to each source go: by the sources' light.
     const LightSampling sampling = radiositySampling(st);

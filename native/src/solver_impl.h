@@ -4,6 +4,7 @@
 
 #include <limits>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "dynamic.h"
@@ -75,6 +76,10 @@ void checkPointQueries(const SolverState& st, const std::vector<int>& faces,
 // lights on face f.
 Rgb emissionAt(const SolverState& st, const std::vector<std::vector<const LightRecord*>>& lightsOn,
                int f, const Vec3& x);
+
+// The shadow rays a gather casts per link for raysPerLink (-1: the solve's
+// visibilityRays); throws InvalidInput naming `call` outside [-1, 256].
+int gatherRays(const SolverState& st, int raysPerLink, const std::string& call);
 
 // Whether another face covers face f at x (covered.h): nothing there, no
 // radiosity nor emission.
