@@ -438,6 +438,19 @@ class PolygonRegion final : public Region {
 // the table's origin still gets coverage exactly 1 inside an all-ones area.
 constexpr double kMaskScale = 4294967296.0;  // 2^32
 constexpr int64_t kMaxMaskPixels = int64_t{1} << 30;
+// UVs come from Blender as float32: an axis-aligned face's UVs are then a box
+// only to about 1e-7 of the map, and its fan triangles' affine maps agree to
+// about that times the mask's size in pixels. A footprint filling its bounding
+// box to kBoxTol is integrated as that box (the value differs by at most kBoxTol
+// of the footprint's mean), and fan triangles whose maps agree to kUvTol of the
+// mask's pixel extent merge into one piece (so that nodes map to boxes): both
+// far below a pixel, where the pixel-by-pixel path costs a face's whole
+// boundary of cells per query.
+constexpr double kBoxTol = 1e-6;
+// Masks up to this many pixels a side get the moment tables of MaskRegion::edgeIntegral
+// (2 x 8 bytes a pixel more); a moment sums at most 2^12 x 2^12 x 2^32 = 2^56.
+constexpr int kMaxEdgeTableSide = 4096;
+constexpr double kUvTol = 1e-6;
 
 class MaskRegion final : public Region {
   public:
@@ -467,6 +480,18 @@ class MaskRegion final : public Region {
             }
         }
         mean_ = double(sat_.back()) / kMaskScale / (double(h_) * w_);
+        if (std::max(h_, w_) <= kMaxEdgeTableSide) {
+            rowMoment_.assign(static_cast<size_t>(h_) * (w_ + 1), 0);
+            colMoment_.assign(static_cast<size_t>(h_ + 1) * w_, 0);
+            for (int i = 0; i < h_; ++i) {
+                for (int j = 0; j < w_; ++j) {
+                    const int64_t v = std::llround(double(mask_[size_t(i) * w_ + j]) * kMaskScale);
+                    rowMoment_[size_t(i) * (w_ + 1) + j + 1] =
+                        rowMoment_[size_t(i) * (w_ + 1) + j] + j * v;
+                    colMoment_[size_t(i + 1) * w_ + j] = colMoment_[size_t(i) * w_ + j] + i * v;
+                }
+            }
+        }
     }
 
     // Mean of the mask over Q: Q is clipped against each piece of the face,
@@ -494,8 +519,9 @@ class MaskRegion final : public Region {
             if (!(pixelArea > 0)) continue;
             const Box2 pb = boxOf(px.p.data(), px.n);
             // A convex polygon filling its bounding box to 1e-12 is that box.
-            const double integral =
-                pixelArea >= (1 - kRelTol) * pb.area() ? boxIntegral(pb) : polygonIntegral(px, pb);
+            const double integral = pixelArea >= (1 - kBoxTol) * pb.area() ? boxIntegral(pb)
+                                    : rowMoment_.empty()                   ? polygonIntegral(px, pb)
+                                                                           : edgeIntegral(px);
             weighted += worldArea * integral / pixelArea;
         }
         return std::clamp(weighted / areaQ, 0.0, 1.0);
@@ -579,9 +605,155 @@ class MaskRegion final : public Region {
         return sum;
     }
 
+    // Exact integral of the border-extended image over a polygon in pixel
+    // units, by Green's theorem: with G(x, y) the integral of the image up
+    // the column through x from y = 0 to y (linear beyond the image, as the
+    // border extends it), the area integral is -(sum over the edges of the
+    // integral of G dx). Along an edge G is piecewise linear in x, its pieces
+    // cut where the edge crosses a row line (the row changes) or a column line
+    // (the column does); a run of whole columns within one row sums in O(1)
+    // from the summed-area table and the row moment table. An edge that
+    // crosses more row lines than column lines is integrated the other way,
+    // over H dy (H: the integral along the row), less the change of the
+    // image's double integral Phi between its ends (dPhi = G dx + H dy, so
+    // both forms agree edge by edge). Each edge costs O(1 + the fewer of the
+    // row and column lines it crosses); the sign follows the winding.
+    double edgeIntegral(const Poly2& poly) const {
+        double sum = 0;
+        for (int k = 0; k < poly.n; ++k) {
+            const Vec2& a = poly.p[k];
+            const Vec2& b = poly.p[(k + 1) % poly.n];
+            const double rows = std::abs(std::floor(std::clamp(b.y(), 0.0, double(h_))) -
+                                         std::floor(std::clamp(a.y(), 0.0, double(h_))));
+            const double cols = std::abs(std::floor(std::clamp(b.x(), 0.0, double(w_))) -
+                                         std::floor(std::clamp(a.x(), 0.0, double(w_))));
+            if (rows <= cols) {
+                sum -= lineIntegral<false>(a.x(), a.y(), b.x(), b.y());
+            } else {
+                sum += lineIntegral<true>(a.y(), a.x(), b.y(), b.x()) - (phi(b) - phi(a));
+            }
+        }
+        return signedArea(poly.p.data(), poly.n) < 0 ? -sum : sum;
+    }
+
+    // Clamped cell index of coordinate t along an axis of n cells (the image
+    // extends by its border cells).
+    static int cellOf(double t, int n) {
+        return static_cast<int>(std::clamp(std::floor(t), 0.0, n - 1.0));
+    }
+
+    // The tables along either axis. Not transposed (G dx): `along` is x
+    // (columns j), `across` is y (rows i); transposed (H dy) the reverse.
+    // prefix(a, c): sum over across-cells < a at along-cell c (column prefix
+    // down column c; transposed: row prefix along row c). runSum(a, c0, c1):
+    // sum over along-cells [c0, c1) of prefix(a, .) (the summed-area table).
+    // cellSum / momentSum: sums over along-cells [c0, c1) in across-cell a of
+    // the value and of the value times the along index.
+    template <bool T>
+    double prefix(int a, int c) const {
+        return T ? double(satAt(c + 1, a) - satAt(c, a)) / kMaskScale
+                 : double(satAt(a, c + 1) - satAt(a, c)) / kMaskScale;
+    }
+    template <bool T>
+    double runSum(int a, int c0, int c1) const {
+        return T ? double(satAt(c1, a) - satAt(c0, a)) / kMaskScale
+                 : double(satAt(a, c1) - satAt(a, c0)) / kMaskScale;
+    }
+    template <bool T>
+    double cellSum(int a, int c0, int c1) const {
+        return T ? double((satAt(c1, a + 1) - satAt(c1, a)) - (satAt(c0, a + 1) - satAt(c0, a))) /
+                       kMaskScale
+                 : double((satAt(a + 1, c1) - satAt(a, c1)) - (satAt(a + 1, c0) - satAt(a, c0))) /
+                       kMaskScale;
+    }
+    template <bool T>
+    double momentSum(int a, int c0, int c1) const {
+        return T ? double(colMoment_[size_t(c1) * w_ + a] - colMoment_[size_t(c0) * w_ + a]) /
+                       kMaskScale
+                 : double(rowMoment_[size_t(a) * (w_ + 1) + c1] -
+                          rowMoment_[size_t(a) * (w_ + 1) + c0]) /
+                       kMaskScale;
+    }
+    template <bool T>
+    double cellValue(int a, int c) const {
+        return T ? value(c, a) : value(a, c);
+    }
+
+    int64_t satAt(int i, int j) const { return sat_[size_t(i) * (w_ + 1) + j]; }
+
+    // Integral over u from u0 to u1 (signed) of F(u, v(u)) along the segment
+    // (u0, v0) - (u1, v1), F being the image integrated across from 0 to v at
+    // along-coordinate u. Not transposed u = x, v = y, F = G; transposed
+    // u = y, v = x, F = H.
+    template <bool T>
+    double lineIntegral(double u0, double v0, double u1, double v1) const {
+        if (u0 == u1) return 0;
+        double sign = 1;
+        if (u0 > u1) {
+            std::swap(u0, u1);
+            std::swap(v0, v1);
+            sign = -1;
+        }
+        const int nAlong = T ? h_ : w_, nAcross = T ? w_ : h_;
+        const double slope = (v1 - v0) / (u1 - u0);
+        auto vAt = [&](double u) { return v0 + slope * (u - u0); };
+        // The across-lines 1 .. nAcross-1 the segment crosses, in order of u.
+        const double vlo = std::min(v0, v1), vhi = std::max(v0, v1);
+        const int k0 = std::max(1, static_cast<int>(std::ceil(vlo)));
+        const int k1 = std::min(nAcross - 1, static_cast<int>(std::floor(vhi)));
+        double sum = 0, ul = u0;
+        // (A segment along a line crosses none: its cell is the one it runs on.)
+        const int count = k1 >= k0 && vhi > vlo ? k1 - k0 + 1 : 0;
+        for (int m = 0; m <= count; ++m) {
+            double ur = u1;
+            if (m < count) {
+                const int line = slope > 0 ? k0 + m : k1 - m;
+                ur = std::clamp(u0 + (line - v0) / slope, ul, u1);
+            }
+            if (ur > ul) {
+                const int a = cellOf(vAt(0.5 * (ul + ur)), nAcross);
+                sum += pieceIntegral<T>(a, ul, ur, vAt, slope, nAlong);
+            }
+            ul = ur;
+        }
+        return sign * sum;
+    }
+
+    // The integral over u in [ul, ur] within across-cell a: sum over the
+    // along-cells c it meets of prefix(a, c) + value(a, c) (v(u) - a), in O(1)
+    // for the whole cells between the two end cells.
+    template <bool T, typename VAt>
+    double pieceIntegral(int a, double ul, double ur, const VAt& vAt, double slope,
+                         int nAlong) const {
+        auto part = [&](int c, double lo, double hi) {
+            const double len = hi - lo;
+            return len * (prefix<T>(a, c) + cellValue<T>(a, c) * (vAt(0.5 * (lo + hi)) - a));
+        };
+        const int cl = cellOf(ul, nAlong);
+        const int cr = static_cast<int>(std::clamp(std::ceil(ur) - 1, 0.0, nAlong - 1.0));
+        if (cr <= cl) return part(cl, ul, ur);
+        double sum = part(cl, ul, cl + 1) + part(cr, cr, ur);
+        if (cr > cl + 1) {
+            // Whole cells c in (cl, cr): v at their middle is q + slope c.
+            const double q = vAt(0.5) - a;  // vAt(c + 0.5) - a = q + slope * c
+            sum += runSum<T>(a, cl + 1, cr) + q * cellSum<T>(a, cl + 1, cr) +
+                   slope * momentSum<T>(a, cl + 1, cr);
+        }
+        return sum;
+    }
+
+    // Phi(x, y): the image's integral over [0, x] x [0, y] (signed, the image
+    // extended by its border).
+    double phi(const Vec2& p) const {
+        const int r = cellOf(p.y(), h_), c = cellOf(p.x(), w_);
+        const double fy = p.y() - r, fx = p.x() - c;
+        return double(satAt(r, c)) / kMaskScale + fx * prefix<false>(r, c) +
+               fy * prefix<true>(c, r) + fx * fy * value(r, c);
+    }
+
     // Exact integral of the border-extended image over a convex polygon in
-    // pixel units: the polygon is cut into column strips (Sutherland-Hodgman
-    // against the cell lines); in each strip the run of cells the strip covers
+    // pixel units, for masks too large for the moment tables: the polygon is cut into column strips
+    // (Sutherland-Hodgman against the cell lines); in each strip the run of cells the strip covers
     // whole comes from the summed-area table, and the cells its boundary
     // crosses are clipped one by one and summed as value x area. The cost is
     // the number of columns plus the number of boundary cells.
@@ -682,6 +854,11 @@ class MaskRegion final : public Region {
     std::vector<Piece> pieces_;
     int numCorners_;
     std::vector<int64_t> sat_;
+    // rowMoment_(i, j) = sum over j' < j of j' v(i, j'), H x (W + 1);
+    // colMoment_(i, j) = sum over i' < i of i' v(i', j), (H + 1) x W; in
+    // units of 2^-32 like sat_. Empty for masks of more than
+    // kMaxEdgeTableSide pixels a side (their footprints are integrated cell by cell).
+    std::vector<int64_t> rowMoment_, colMoment_;
     double mean_ = 0;
 };
 
@@ -788,7 +965,7 @@ std::unique_ptr<Region> makeMaskRegion(const std::vector<float>& mask, int heigh
     // face with affine UVs, say) merge into one convex piece, so that a node
     // inside it maps to one UV polygon: a box for axis-aligned UVs.
     std::vector<MaskRegion::Piece> pieces;
-    const double pixelTol = kRelTol * extentOf(p);
+    const double pixelTol = kUvTol * extentOf(p);
     for (size_t t = 0; t < tris.size(); ++t) {
         const auto& tri = tris[t];
         const Vec2 tw[3] = {w[tri[0]], w[tri[1]], w[tri[2]]};

@@ -570,8 +570,8 @@ TEST(RegionMask, RotatedFootprintConservesAcrossLevels) {
 
 TEST(RegionMask, BoxAndPixelPathsAgree) {
     // UVs turned by exactly 90 degrees map nodes to boxes (summed-area table);
-    // turned by a further 1e-7 they do not (pixel-by-pixel). Coverage moves by
-    // O(1e-7) at most.
+    // turned by a further 1e-5 they do not (pixel-by-pixel: past the float32
+    // tolerance of the box test). Coverage moves by O(1e-5) at most.
     const int h = 8, w = 8;
     const std::vector<float> mask = noise(h, w);
     const Poly root = rect(0, 0, 1, 1);
@@ -586,7 +586,7 @@ TEST(RegionMask, BoxAndPixelPathsAgree) {
     };
     std::vector<Vec2> exact90 = {{1, 0}, {1, 1}, {0, 1}, {0, 0}};  // (u, v) = (1 - y, x)
     const auto box = makeMaskRegion(mask, h, w, root, exact90);
-    const auto pix = makeMaskRegion(mask, h, w, root, uvsTurned(kPi / 2 + 1e-7));
+    const auto pix = makeMaskRegion(mask, h, w, root, uvsTurned(kPi / 2 + 1e-5));
     for (int k = 0; k < 4; ++k) {
         for (int g = 0; g < 4; ++g) {
             const Poly q = child(child(root, k), g);
@@ -598,6 +598,139 @@ TEST(RegionMask, BoxAndPixelPathsAgree) {
     const double want =
         (mask[0 * 8 + 6] + mask[0 * 8 + 7] + mask[1 * 8 + 6] + mask[1 * 8 + 7]) / 4.0;
     EXPECT_NEAR(cov(*box, rect(0, 0, 0.25, 0.25)), want, 1e-15);
+}
+
+// The exact mean of the border-extended mask over world polygon q (convex,
+// in the z = 0 plane) under the UV map uv = m * xy + t: q mapped to pixels
+// and clipped against every pixel cell (the border cells reaching out to
+// +-1e9), value times clipped area summed. Independent of MaskRegion.
+double cellByCellMean(const std::vector<float>& mask, int h, int w, const Eigen::Matrix2d& m,
+                      const Vec2& t, const Poly& q) {
+    std::vector<Vec2> px;
+    for (const Vec3& x : q) {
+        const Vec2 uv = m * Vec2(x.x(), x.y()) + t;
+        px.push_back(Vec2(uv.x() * w, uv.y() * h));
+    }
+    auto shoelace = [](const std::vector<Vec2>& p) {
+        double a = 0;
+        for (size_t k = 0; k < p.size(); ++k) {
+            const Vec2 &u = p[k], &v = p[(k + 1) % p.size()];
+            a += u.x() * v.y() - v.x() * u.y();
+        }
+        return 0.5 * a;
+    };
+    // Keeps the part of p with coordinate `axis` >= at (keep_above) or <= at.
+    auto clip = [](const std::vector<Vec2>& p, int axis, double at, bool keepAbove) {
+        std::vector<Vec2> out;
+        for (size_t k = 0; k < p.size(); ++k) {
+            const Vec2 &a = p[k], &b = p[(k + 1) % p.size()];
+            const double da = keepAbove ? a[axis] - at : at - a[axis];
+            const double db = keepAbove ? b[axis] - at : at - b[axis];
+            if (da >= 0) out.push_back(a);
+            if ((da >= 0) != (db >= 0)) out.push_back(a + (b - a) * (da / (da - db)));
+        }
+        return out;
+    };
+    double sum = 0;
+    for (int i = 0; i < h; ++i) {
+        for (int j = 0; j < w; ++j) {
+            std::vector<Vec2> c = px;
+            c = clip(c, 0, j == 0 ? -1e9 : j, true);
+            c = clip(c, 0, j == w - 1 ? 1e9 : j + 1, false);
+            c = clip(c, 1, i == 0 ? -1e9 : i, true);
+            c = clip(c, 1, i == h - 1 ? 1e9 : i + 1, false);
+            if (c.size() >= 3) sum += mask[i * w + j] * std::abs(shoelace(c));
+        }
+    }
+    return sum / std::abs(shoelace(px));
+}
+
+TEST(RegionMask, RotatedFootprintsMatchCellByCellIntegration) {
+    // A turned and sheared UV map that reaches outside [0, 1] (border pixels
+    // extend): every node's footprint is a rotated polygon, integrated by
+    // edge integrals over the summed-area and moment tables. Against the
+    // cell-by-cell reference, for nodes down three levels and for random
+    // convex quads and triangles inside the face.
+    const int h = 11, w = 13;
+    const std::vector<float> mask = noise(h, w);
+    const Poly face = rect(0, 0, 1, 1);
+    Eigen::Matrix2d m;
+    m << 1.1 * std::cos(0.3), -0.9 * std::sin(0.3) + 0.2, 1.1 * std::sin(0.3), 0.9 * std::cos(0.3);
+    const Vec2 t(-0.12, -0.05);
+    std::vector<Vec2> uvs;
+    for (const Vec3& x : face) uvs.push_back(m * Vec2(x.x(), x.y()) + t);
+    const auto r = makeMaskRegion(mask, h, w, face, uvs);
+    std::vector<Poly> queries = {face};
+    for (int k = 0; k < 4; ++k) {
+        queries.push_back(child(face, k));
+        for (int g = 0; g < 4; ++g) queries.push_back(child(child(child(face, k), g), (k + g) % 4));
+    }
+    uint32_t seed = 7;
+    auto next = [&] {
+        seed = seed * 1664525u + 1013904223u;
+        return (seed >> 8) / double(1 << 24);
+    };
+    for (int n = 0; n < 40; ++n) {
+        // A triangle, or a quad made convex by its corners' order around the centre.
+        const double cx = 0.1 + 0.8 * next(), cy = 0.1 + 0.8 * next(), size = 0.02 + 0.3 * next();
+        Poly q;
+        const int corners = n % 2 == 0 ? 3 : 4;
+        for (int k = 0; k < corners; ++k) {
+            const double a = 2 * kPi * (k + 0.6 * next()) / corners;
+            q.push_back(Vec3(std::clamp(cx + size * std::cos(a), 0.0, 1.0),
+                             std::clamp(cy + size * std::sin(a), 0.0, 1.0), 0));
+        }
+        if (area(q) > 1e-6) queries.push_back(q);
+    }
+    for (size_t k = 0; k < queries.size(); ++k) {
+        EXPECT_NEAR(cov(*r, queries[k]), cellByCellMean(mask, h, w, m, t, queries[k]), 1e-12)
+            << "query " << k;
+    }
+    // A trapezoid face (the Cornell box's back wall is one) under UVs = xy:
+    // its nodes are no boxes, and their edges run along pixel lines.
+    const Poly trapezoid = {Vec3(0, 0, 0), Vec3(0.97, 0, 0), Vec3(1, 1, 0), Vec3(0, 1, 0)};
+    const std::vector<float> big = noise(16, 16);
+    std::vector<Vec2> xy;
+    for (const Vec3& x : trapezoid) xy.push_back(Vec2(x.x(), x.y()));
+    const auto tr = makeMaskRegion(big, 16, 16, trapezoid, xy);
+    const Eigen::Matrix2d identity = Eigen::Matrix2d::Identity();
+    std::vector<Poly> nodes = {trapezoid};
+    for (int k = 0; k < 4; ++k) {
+        nodes.push_back(child(trapezoid, k));
+        for (int g = 0; g < 4; ++g) nodes.push_back(child(child(trapezoid, k), g));
+    }
+    for (size_t k = 0; k < nodes.size(); ++k) {
+        EXPECT_NEAR(cov(*tr, nodes[k]),
+                    cellByCellMean(big, 16, 16, identity, Vec2::Zero(), nodes[k]), 1e-12)
+            << "trapezoid node " << k;
+    }
+}
+
+TEST(RegionMask, Float32UvsOfABoxFaceStayOnePiece) {
+    // Blender's UVs are float32: an axis-aligned quad's UVs rounded to float
+    // are a parallelogram only to ~1e-7. Its fan triangles still merge into
+    // one piece (nodes map to boxes: the summed-area table), and coverage
+    // equals that of the exact UVs to the rounding.
+    const int h = 64, w = 64;
+    const std::vector<float> mask = noise(h, w);
+    const Poly face = rect(-0.278, 0, 0.278, 0.5488);
+    std::vector<Vec2> rounded;
+    for (const Vec2& uv : {Vec2(0.1, 0.3), Vec2(0.7, 0.3), Vec2(0.7, 0.9), Vec2(0.1, 0.9)}) {
+        rounded.push_back(Vec2(float(uv.x() + 1.0 / 3), float(uv.y() + 1.0 / 7)));
+    }
+    const auto m = makeMaskRegion(mask, h, w, face, rounded);
+    EXPECT_NE(m->ToString().find("pieces=1,"), std::string::npos) << m->ToString();
+    std::vector<Vec2> unrounded;
+    for (const Vec2& uv : {Vec2(0.1, 0.3), Vec2(0.7, 0.3), Vec2(0.7, 0.9), Vec2(0.1, 0.9)}) {
+        unrounded.push_back(Vec2(uv.x() + 1.0 / 3, uv.y() + 1.0 / 7));
+    }
+    const auto e = makeMaskRegion(mask, h, w, face, unrounded);
+    for (int k = 0; k < 4; ++k) {
+        for (int g = 0; g < 4; ++g) {
+            const Poly q = child(child(face, k), g);
+            EXPECT_NEAR(cov(*m, q), cov(*e, q), 1e-5) << k << "." << g;
+        }
+    }
 }
 
 TEST(RegionMask, UvsOutsideClampToBorder) {
