@@ -21,10 +21,10 @@ namespace {
 // Salt of the gather's shadow-ray jitter (linkRng), apart from the links'.
 constexpr std::uint64_t kGatherSalt = 0x8BB84B93962EACC9ull;
 
-// How deep regionFormFactor splits a source cell that a light's region
-// partly covers: a polygon's edge to 1/64 of the source's side, a mask (whose
-// coverage varies inside, so that every cell splits) to 1/8.
-constexpr int kPolygonRegionDepth = 6;
+// How deep regionFormFactor splits a source cell that a mask partly covers
+// (its coverage varies inside, so that every cell splits): to 1/8 of the
+// source's side. A polygon light needs no splits: its pieces on the cell are
+// polygons, whose point form factors are exact.
 constexpr int kMaskRegionDepth = 3;
 
 // A cell whose radius is under this fraction of its distance from the point
@@ -73,8 +73,22 @@ double regionFormFactor(const Element& at, const Element& cell, const Region& r,
 }  // namespace
 
 double lightFormFactor(const Element& at, const Element& source, const LightRecord& light) {
-    const int depth = light.kind == "mask" ? kMaskRegionDepth : kPolygonRegionDepth;
-    return regionFormFactor(at, source, *light.region, depth);
+    // A region with sharp edges (a polygon): the form factor to each piece of
+    // it on the source, by Lambert's formula.
+    struct Sum {
+        const Element& at;
+        const Element& source;
+        double value = 0;
+    } sum{at, source};
+    auto add = [](void* context, const Vec3* corners, int count) {
+        Sum& s = *static_cast<Sum*>(context);
+        s.value +=
+            pointToPolygonFormFactor(s.at.centroid, s.at.normal, corners, count, s.source.normal);
+    };
+    if (light.region->forEachPiece(source.corners, source.numCorners, add, &sum)) {
+        return sum.value;
+    }
+    return regionFormFactor(at, source, *light.region, kMaskRegionDepth);
 }
 
 double lightPartWeight(const SolverState& st, const Element& at, const Link& l, double f,

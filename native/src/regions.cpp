@@ -395,6 +395,32 @@ class PolygonRegion final : public Region {
         return std::clamp(inside / areaQ, 0.0, 1.0);
     }
 
+    // Q clipped against each of R's triangles, the pieces mapped back to the
+    // region's plane and wound as Q.
+    bool forEachPiece(const Vec3* corners, int count, PieceFn fn, void* context) const override {
+        Poly2 q;
+        const double areaQ = projectQuery(poly_.frame, corners, count, q);
+        if (!(areaQ > 0)) return true;
+        const Box2 qb = boxOf(q.p.data(), q.n);
+        if (qb.disjoint(box_)) return true;
+        const bool ccw = signedArea(q.p.data(), q.n) > 0;
+        Poly2 piece;
+        std::array<Vec3, kMaxPieceCorners> world;
+        for (const Triangle& t : triangles_) {
+            if (qb.disjoint(t.box)) continue;
+            clipConvex(q, t.p.data(), 3, piece);
+            if (piece.n < 3 || piece.n > kMaxPieceCorners) continue;
+            const double a = signedArea(piece.p.data(), piece.n);
+            if (!(std::abs(a) > 0)) continue;
+            const bool same = (a > 0) == ccw;
+            for (int k = 0; k < piece.n; ++k) {
+                world[k] = poly_.frame.to3(piece.p[same ? k : piece.n - 1 - k]);
+            }
+            fn(context, world.data(), piece.n);
+        }
+        return true;
+    }
+
     double coverageAt(const Vec3& point) const override {
         const Vec2 x = poly_.frame.to2(point);
         if (!box_.contains(x, tol_)) return 0;

@@ -120,6 +120,37 @@ void expectThrowNaming(F f, const std::string& what) {
 
 // ---------------------------------------------------------------- polygons
 
+TEST(RegionPolygon, PiecesTileTheCoveredPart) {
+    // The star over the unit square, the square's children and a skewed quad:
+    // the pieces' areas add up to coverage x area(Q), each wound as Q.
+    const auto r = polygonXY(star());
+    std::vector<Poly> queries = {
+        rect(-1, -1, 1, 1),
+        rect(0, 0, 1, 1),
+        child(rect(-1, -1, 1, 1), 2),
+        {Vec3(-0.3, -0.9, 0), Vec3(0.8, -0.2, 0), Vec3(0.2, 0.7, 0), Vec3(-0.9, 0.1, 0)}};
+    for (size_t k = 0; k < queries.size(); ++k) {
+        const Poly& q = queries[k];
+        struct Total {
+            double area = 0;
+            int wrong = 0;
+        } total;
+        auto add = [](void* context, const Vec3* corners, int count) {
+            Total& t = *static_cast<Total*>(context);
+            double a = 0;  // signed, in the z = 0 plane (Q is counter-clockwise)
+            for (int i = 0; i < count; ++i) {
+                const Vec3 &p = corners[i], &n = corners[(i + 1) % count];
+                a += 0.5 * (p.x() * n.y() - n.x() * p.y());
+            }
+            t.area += a;
+            t.wrong += a < 0;
+        };
+        EXPECT_TRUE(r->forEachPiece(q.data(), static_cast<int>(q.size()), add, &total));
+        EXPECT_NEAR(total.area, cov(*r, q) * area(q), 1e-12) << "query " << k;
+        EXPECT_EQ(total.wrong, 0) << "query " << k;
+    }
+}
+
 TEST(RegionPolygon, ClassifiesQuadtreeOfTwoChildren) {
     // R covers children 0 and 1 of the unit square (the bottom half, y <= 0.5):
     // the root is half covered, children 0 and 1 and their children lie inside
@@ -784,6 +815,15 @@ TEST(RegionMask, ConcaveFaceIsNotFanned) {
     EXPECT_NEAR(cov(*m, rect(0, 0, 2, 2)), 0.5, 1e-15);
     EXPECT_NEAR(cov(*m, rect(0, 1, 1, 2)), 1.0, 1e-15);
     EXPECT_NEAR(cov(*m, rect(1, 0, 2, 1)), 0.0, 1e-15);
+}
+
+TEST(RegionMask, HasNoPieces) {
+    const auto m = makeMaskRegion({0.5f}, 1, 1, rect(0, 0, 1, 1), kUnitUvs);
+    const Poly q = rect(0, 0, 1, 1);
+    int calls = 0;
+    auto count = [](void* context, const Vec3*, int) { ++*static_cast<int*>(context); };
+    EXPECT_FALSE(m->forEachPiece(q.data(), 4, count, &calls));
+    EXPECT_EQ(calls, 0);
 }
 
 TEST(RegionMask, BadInputThrows) {

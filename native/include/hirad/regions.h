@@ -34,6 +34,16 @@ class Region {
     // pixels extended outward. The mean of coverageAt over Q is coverage(Q).
     virtual double coverageAt(const Vec3& point) const = 0;
 
+    // R ∩ Q as convex polygons, for a region with sharp edges: calls
+    // piece(context, corners, count) for each (world points on the region's
+    // plane, wound as Q is, at most 16 corners) and returns true. A region
+    // whose coverage varies inside (a mask) returns false and calls nothing.
+    using PieceFn = void (*)(void* context, const Vec3* corners, int count);
+    virtual bool forEachPiece(const Vec3* corners, int count, PieceFn piece, void* context) const {
+        (void)corners, (void)count, (void)piece, (void)context;
+        return false;
+    }
+
     virtual std::string ToString() const = 0;
 };
 
