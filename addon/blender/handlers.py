@@ -11,6 +11,7 @@ import time
 import bpy
 from bpy.app.handlers import persistent
 
+from . import lightmap_preview
 from .session import SESSION
 
 CHECK_INTERVAL = 0.5  # s between timer runs
@@ -23,6 +24,7 @@ _dirty = [False]
 @persistent
 def _on_load_post(*_args):
     SESSION.clear()
+    lightmap_preview.clear()
 
 
 @persistent

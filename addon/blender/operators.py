@@ -6,7 +6,8 @@
   solution (and the scene) as they were. In `blender -b` (timers never fire there) and from
   scripts with EXEC_DEFAULT it runs synchronously in execute().
 - `hirad.bake_vertex_colors`: the current solution into `hirad_radiosity`.
-- `hirad.preview`: toggles the viewport preview of `hirad_radiosity`.
+- `hirad.preview`: toggles the viewport preview: the lightmap images (lightmap_preview.py)
+  or `hirad_radiosity` (preview.py), as `scene.hirad.preview_target` says.
 
 Hook points for the other operators: `hirad.update_lights(method='AR'|'FE'|'NAIVE')` and
 `hirad.bake_lightmaps` are registered by their own modules (appended to `CLASSES` of
@@ -21,7 +22,7 @@ import traceback
 import bpy
 
 from ..core.scene_data import SceneError
-from . import bake, preview, properties, session
+from . import bake, lightmap_preview, preview, properties, session
 
 UNDO = {"REGISTER", "UNDO"}
 
@@ -199,7 +200,8 @@ class HIRAD_OT_bake_vertex_colors(bpy.types.Operator):
 
 
 class HIRAD_OT_preview(bpy.types.Operator):
-    """Show the baked hirad_radiosity in the viewport, or restore the materials"""
+    """Show the HiRad light in the viewport (the lightmap images or the baked hirad_radiosity,
+    as the Preview setting says), or restore the materials"""
 
     bl_idname = "hirad.preview"
     bl_label = "HiRad Preview"
@@ -210,11 +212,18 @@ class HIRAD_OT_preview(bpy.types.Operator):
         props = context.scene.hirad
         if props.preview_active:
             count = preview.disable(context)
-            if not bpy.app.background and props.preview_color_type:
-                preview.set_viewport_colors(context, props.preview_color_type)
+            if not bpy.app.background:
+                if props.preview_color_type:
+                    preview.set_viewport_colors(context, props.preview_color_type)
+                if props.preview_shading_type:
+                    preview.set_viewport_shading(context, props.preview_shading_type,
+                                                 only_from="MATERIAL")
             props.preview_active = False
+            props.preview_color_type = props.preview_shading_type = ""
             self.report({"INFO"}, f"HiRad preview off: materials of {count} objects restored")
             return {"FINISHED"}
+        if props.preview_target == "LIGHTMAPS":
+            return self._lightmaps(context)
         count = preview.enable(context)
         if count == 0:
             self.report({"ERROR"}, f"HiRad: no object has baked colors ({bake.ATTRIBUTE}): "
@@ -224,6 +233,30 @@ class HIRAD_OT_preview(bpy.types.Operator):
             props.preview_color_type = preview.set_viewport_colors(context, "VERTEX")
         props.preview_active = True
         self.report({"INFO"}, f"HiRad preview on for {count} objects")
+        return {"FINISHED"}
+
+    def _lightmaps(self, context):
+        props = context.scene.hirad
+        result = None
+        try:
+            if session.SESSION.result is not None:
+                result = session.SESSION.require_current(context)
+            shown = lightmap_preview.enable(context, result)
+        except (session.SessionError, SceneError, lightmap_preview.PreviewError,
+                ValueError) as error:
+            self.report({"ERROR"}, f"HiRad: {error}")
+            return {"CANCELLED"}
+        _report_warnings(self, shown.warnings)
+        if not bpy.app.background:
+            props.preview_shading_type = preview.set_viewport_shading(context, "MATERIAL",
+                                                                      only_from="SOLID")
+        props.preview_active = True
+        line = f"HiRad lightmap preview on for {shown.lightmaps} objects"
+        if shown.vertex_colors:
+            line += f" (+{shown.vertex_colors} showing vertex colors)"
+        if shown.texels:
+            line += f", {shown.texels:,} texels"
+        self.report({"INFO"}, line)
         return {"FINISHED"}
 
 

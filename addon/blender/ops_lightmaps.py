@@ -15,19 +15,7 @@ from . import lightmaps, session
 from .operators import UNDO, _report_warnings, guarded
 
 
-def lightmap_options(props) -> lightmaps.LightmapOptions:
-    """`scene.hirad` -> LightmapOptions (ValueError for values out of range)."""
-    return lightmaps.LightmapOptions(
-        resolution=int(props.lightmap_resolution),
-        texel_density=float(props.lightmap_texel_density),
-        margin=int(props.lightmap_margin),
-        gather=str(props.lightmap_gather),
-        uv_map=str(props.lightmap_uv_map),
-        output_dir=str(props.lightmap_output_dir),
-        save_exr=bool(props.lightmap_save_exr),
-        save_png=bool(props.lightmap_save_png),
-        exposure=float(props.lightmap_exposure),
-    )
+lightmap_options = lightmaps.lightmap_options  # `scene.hirad` -> LightmapOptions
 
 
 def summary(bake: lightmaps.LightmapBake) -> str:

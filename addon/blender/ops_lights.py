@@ -16,8 +16,10 @@ baked attribute; the solver is not part of Blender's data and keeps its lights. 
 update (or live tick) diffs the paint as it is then against those lights, so it catches up.
 
 Live mode (`hirad.live_mode`): a `bpy.app.timers` function every LIVE_INTERVAL seconds hashes
-the paint (`PaintInputs.signature`), and when it changed applies an FE update and rewrites
-`hirad_radiosity`. It stops on file load, when the solution is stale or gone, and on
+the paint (`PaintInputs.signature`), and when it changed applies an update by
+`scene.hirad.live_method` (FE by default) and refreshes what shows the light: the lightmap
+preview's images (lightmap_preview.py) when it is on, else `hirad_radiosity`. Each such tick's
+times, paint to pixels, are `LIVE.latency` (shown in the panel). It stops on file load, when the solution is stale or gone, and on
 unregister. `blender -b` never runs timers: `hirad.live_step` runs one tick synchronously, the
 same function.
 """
@@ -25,6 +27,7 @@ same function.
 from __future__ import annotations
 
 import dataclasses
+import time
 import traceback
 from typing import List, Optional
 
@@ -34,12 +37,12 @@ from bpy.props import EnumProperty
 from ..core.lightsync import LightSync, SyncResult
 from ..core.scene_data import SceneError
 from ..core.settings import UpdateMethod
-from . import bake, paint_read, properties, session
+from . import bake, lightmap_preview, lightmaps, paint_read, properties, session
 from .operators import UNDO, _report_warnings, guarded
 from .paint_read import EMIT_ATTRIBUTE, PaintError
 
 LIVE_INTERVAL = 0.3  # s between live-mode ticks
-LIVE_METHOD = UpdateMethod.FE
+LIVE_SETTLE_BUDGET = 0.2  # s a quiet tick spends gathering the preview again (UI)
 MAX_ERROR_WARNINGS = 5
 
 
@@ -62,6 +65,7 @@ class UpdateOutcome:
     desired: int
     refreshed: int
     warnings: List[str]
+    lights_seconds: float = 0.0  # the paint turned into lights (paint_read.paint_lights)
 
     @property
     def changed_anything(self) -> bool:
@@ -137,7 +141,9 @@ def apply_painted_lights(context, method: UpdateMethod, *, result=None, inputs=N
         result = session.SESSION.require_current(context)
     if inputs is None:
         inputs = paint_read.read_paint(context, result.exported)
+    start = time.perf_counter()
     lights = paint_read.paint_lights(inputs, result.exported)
+    lights_seconds = time.perf_counter() - start
     sync = session_sync()
     outcome = sync.sync(result.solver, lights, method.value)
     sync.applied_signature = inputs.signature()
@@ -145,7 +151,7 @@ def apply_painted_lights(context, method: UpdateMethod, *, result=None, inputs=N
     for error in outcome.errors:
         warnings.append(f"{paint_read.describe_face(result.exported, error.face)}: the solver "
                         f"refused to {error.action} a {error.kind} light: {error.message}")
-    update = UpdateOutcome(method, outcome, len(sync), 0, warnings)
+    update = UpdateOutcome(method, outcome, len(sync), 0, warnings, lights_seconds)
     if update.changed_anything:
         session.SESSION.record_update(method, outcome.seconds)
         result.stats = dict(result.solver.stats())
@@ -179,6 +185,23 @@ def _after_solve(result):
         print(outcome.summary())
     for message in outcome.warnings:
         print(f"HiRad: {message}")
+
+
+def _refresh_preview(result):
+    """session.COMMIT_HOOKS, after _after_solve: a lightmap preview that shows is made again
+    for the new solution, painted lights included."""
+    context = bpy.context
+    if context.scene is None or context.scene.name != result.scene_name \
+            or not lightmap_preview.showing(context):
+        lightmap_preview.clear()  # the old solution's samples: nothing shows them
+        return
+    try:
+        state = lightmap_preview.current_preview(context, result,
+                                                 lightmaps.lightmap_options(context.scene.hirad))
+        state.refresh()
+        lightmap_preview.show(state)
+    except (lightmap_preview.PreviewError, ValueError) as error:
+        print(f"HiRad: the lightmap preview was not refreshed: {error}")
 
 
 def _has_painted_lights(context) -> bool:
@@ -222,13 +245,40 @@ class HIRAD_OT_update_lights(bpy.types.Operator):
 
 
 @dataclasses.dataclass
+class Latency:
+    """Seconds of one live tick that changed the light, from reading the paint to the new
+    preview pixels: read (the paint: images, attributes, stencils, suns), diff (the paint
+    turned into lights and compared with the solver's), update (the solver's light update),
+    refresh (the preview's prepared samples, interpolation and emission; or the vertex
+    colors), upload (margins and pixels into the changed images)."""
+
+    read: float = 0.0
+    diff: float = 0.0
+    update: float = 0.0
+    refresh: float = 0.0
+    upload: float = 0.0
+
+    @property
+    def total(self) -> float:
+        return self.read + self.diff + self.update + self.refresh + self.upload
+
+    def summary(self) -> str:
+        ms = {name: 1e3 * getattr(self, name)
+              for name in ("read", "diff", "update", "refresh", "upload")}
+        return (f"{1e3 * self.total:.1f} ms (read {ms['read']:.1f}, diff {ms['diff']:.1f}, "
+                f"update {ms['update']:.1f}, refresh {ms['refresh']:.1f}, upload "
+                f"{ms['upload']:.1f})")
+
+
+@dataclasses.dataclass
 class LiveState:
-    """The live mode: running or not, and the last tick's state ('STOPPED', 'UNCHANGED',
-    'UPDATED', 'ERROR', 'WAIT') and message, for the panel."""
+    """The live mode: running or not, the last tick's state ('STOPPED', 'UNCHANGED',
+    'UPDATED', 'ERROR', 'WAIT') and message, and the last update's Latency, for the panel."""
 
     running: bool = False
     state: str = "STOPPED"
     message: str = ""
+    latency: Optional[Latency] = None
 
 
 LIVE = LiveState()
@@ -242,13 +292,19 @@ def _stop_live(message: str) -> str:
     return "STOPPED"
 
 
+def live_method(context) -> UpdateMethod:
+    return UpdateMethod.from_blender(context.scene.hirad.live_method)
+
+
 def live_tick(context):
     """One live-mode tick: reads the paint, and if its signature changed since the last
-    applied paint, applies an FE update and rewrites `hirad_radiosity`.
+    applied paint, updates the solver by `scene.hirad.live_method` and refreshes what shows
+    the light: the lightmap preview's images when it is on, else `hirad_radiosity`.
 
     Returns (state, outcome or None): 'STOPPED' (no solution, another scene's, or stale: the
     live mode is turned off), 'WAIT' (a solve is running), 'UNCHANGED', 'UPDATED' or 'ERROR'
-    (paint the user must fix; the live mode keeps running). LIVE.message says why.
+    (paint the user must fix; the live mode keeps running). LIVE.message says why;
+    LIVE.latency has the times of the last update.
     """
     current = session.SESSION
     result = current.result
@@ -262,19 +318,61 @@ def live_tick(context):
     if current.job is not None and current.job.running:
         LIVE.state, LIVE.message = "WAIT", "a solve is running"
         return "WAIT", None
+    lightmaps_on = lightmap_preview.showing(context)
     try:
+        start = time.perf_counter()
         inputs = paint_read.read_paint(context, result.exported)
-        if inputs.signature() == session_sync().applied_signature:
+        unchanged = inputs.signature() == session_sync().applied_signature
+        read = time.perf_counter() - start
+        if unchanged:
             LIVE.state = "UNCHANGED"
+            _settle_preview(context, result)
             return "UNCHANGED", None
-        outcome = apply_painted_lights(context, LIVE_METHOD, inputs=inputs, refresh="ALWAYS")
+        before = time.perf_counter()
+        outcome = apply_painted_lights(context, live_method(context), inputs=inputs,
+                                       refresh="NEVER" if lightmaps_on else "ALWAYS")
+        applied = time.perf_counter() - before
     except session.SessionError as error:
         return _stop_live(str(error)), None
     except (PaintError, SceneError) as error:
         LIVE.state, LIVE.message = "ERROR", str(error)
         return "ERROR", None
+    update = float(result.stats.get("last_update_seconds", 0.0)) \
+        if outcome.changed_anything else 0.0
+    latency = Latency(read=read, update=update)
+    if lightmaps_on and outcome.changed_anything:
+        try:
+            state = lightmap_preview.current_preview(
+                context, result, lightmaps.lightmap_options(context.scene.hirad))
+            state.lights_changed()
+            times = state.refresh()
+            lightmap_preview.show(state)
+        except (lightmap_preview.PreviewError, ValueError) as error:
+            LIVE.state, LIVE.message = "ERROR", f"lightmap preview: {error}"
+            return "ERROR", outcome
+        latency.refresh, latency.upload = times.values, times.upload
+        latency.diff = max(applied - update, 0.0)
+    else:
+        # hirad_radiosity was rewritten inside apply_painted_lights, after the update.
+        latency.diff = outcome.lights_seconds + max(outcome.sync.seconds - update, 0.0)
+        latency.refresh = max(applied - outcome.lights_seconds - outcome.sync.seconds, 0.0)
+    LIVE.latency = latency
     LIVE.state, LIVE.message = "UPDATED", outcome.summary()
     return "UPDATED", outcome
+
+
+def _settle_preview(context, result) -> None:
+    """A tick without paint changes gathers the lightmap preview's texels again where the
+    last updates left them refreshed by the sparse product (lightmap_preview.prepare): within
+    LIVE_SETTLE_BUDGET in the UI, all of them in `blender -b` (hirad.live_step). The preview
+    then equals a bake of the lights now."""
+    state = lightmap_preview.kept()
+    if state is None or state.settled or not lightmap_preview.showing(context) \
+            or state.solver is not result.solver:
+        return
+    state.settle(None if bpy.app.background else LIVE_SETTLE_BUDGET)
+    lightmap_preview.show(state)
+    LIVE.message = "preview settled" if state.settled else "settling the preview"
 
 
 def _redraw_sidebars():
@@ -320,8 +418,9 @@ def start_live(context):
 
 
 class HIRAD_OT_live_mode(bpy.types.Operator):
-    """Live mode: while you paint, apply the painted lights by Fractional Emissivity every
-    0.3 s and refresh hirad_radiosity"""
+    """Live mode: while you paint, apply the painted lights by the live method (Fractional
+    Emissivity by default) every 0.3 s and refresh the preview's lightmaps (or
+    hirad_radiosity)"""
 
     bl_idname = "hirad.live_mode"
     bl_label = "HiRad Live Mode"
@@ -426,8 +525,11 @@ def draw_paint_panel(layout, context):
     running = live_running()
     row.operator(HIRAD_OT_live_mode.bl_idname, depress=running, icon="PLAY",
                  text="Live Mode On" if running else "Live Mode")
+    layout.prop(context.scene.hirad, "live_method")
     if LIVE.message:
         layout.label(text=LIVE.message)
+    if LIVE.latency is not None:
+        layout.label(text=f"Paint to pixels: {LIVE.latency.summary()}", icon="TIME")
     sync = session.SESSION.light_sync
     layout.label(text=f"Painted lights on the solver: {len(sync) if sync is not None else 0}")
     if LAST_SOLVE_SYNC["error"]:
@@ -452,11 +554,13 @@ def register():
         bpy.utils.register_class(cls)
     session.EMITTER_HOOKS.append(_has_painted_lights)
     session.COMMIT_HOOKS.append(_after_solve)
+    session.COMMIT_HOOKS.append(_refresh_preview)
 
 
 def unregister():
     _stop_live("")
-    for hooks, hook in ((session.COMMIT_HOOKS, _after_solve),
+    for hooks, hook in ((session.COMMIT_HOOKS, _refresh_preview),
+                        (session.COMMIT_HOOKS, _after_solve),
                         (session.EMITTER_HOOKS, _has_painted_lights)):
         if hook in hooks:
             hooks.remove(hook)

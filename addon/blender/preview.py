@@ -1,4 +1,5 @@
-"""The viewport preview of `hirad_radiosity`: a HiRad material on every slot, and back.
+"""The viewport preview: a HiRad material on every slot, and back. This module shows the
+vertex colors `hirad_radiosity`; lightmap_preview.py the lightmap images, on the same slots.
 
 Turning the preview on records, per object, each material slot's link and object-level
 material (in `obj.hirad.preview_slots`, saved with the file), then links every slot to the
@@ -14,6 +15,7 @@ from .bake import ATTRIBUTE
 
 MATERIAL_NAME = "HiRad Preview"
 SEQUENCE_MARK = "hirad_sequence_of"  # custom property of bake_sequence's materials
+LIGHTMAP_MARK = "hirad_lightmap_preview_of"  # custom property of the lightmap preview's
 
 
 def empty_node_tree(material):
@@ -99,6 +101,19 @@ def set_viewport_colors(context, color_type: str) -> str:
     return previous
 
 
+def set_viewport_shading(context, shading_type: str, only_from: str = "") -> str:
+    """Sets the shading type of the screen's 3D views (those in `only_from` alone, if given);
+    returns the previous type of the first one changed ('' if none was)."""
+    previous = ""
+    screen = context.screen
+    for area in screen.areas if screen is not None else ():
+        for space in area.spaces:
+            if space.type == "VIEW_3D" and (not only_from or space.shading.type == only_from):
+                previous = previous or space.shading.type
+                space.shading.type = shading_type
+    return previous
+
+
 def enable(context) -> int:
     """Preview on for every view-layer object with baked colors; returns how many."""
     material = preview_material()
@@ -122,8 +137,9 @@ def disable(context) -> int:
     material = bpy.data.materials.get(MATERIAL_NAME)
     if material is not None and material.users == 0:
         bpy.data.materials.remove(material)
-    # hirad.bake_sequence's per-object image-sequence materials (ops_sequence.SEQUENCE_MARK)
-    for material in [m for m in bpy.data.materials if m.get(SEQUENCE_MARK) is not None]:
+    # hirad.bake_sequence's per-object image-sequence materials and the lightmap preview's
+    for material in [m for m in bpy.data.materials
+                     if m.get(SEQUENCE_MARK) is not None or m.get(LIGHTMAP_MARK) is not None]:
         if material.users == 0:
             bpy.data.materials.remove(material)
     return count

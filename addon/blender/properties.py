@@ -211,9 +211,26 @@ class HiRadSceneProperties(bpy.types.PropertyGroup):
     sun_supersample: IntProperty(name="Sun Supersampling", default=2, min=1, max=16,
                                  description="Rays along a sun-mask texel's side (its square "
                                  "per texel): smoother sun-patch edges")
+    preview_target: EnumProperty(
+        name="Preview", default="LIGHTMAPS",
+        items=[("LIGHTMAPS", "Lightmaps", "Show each object's lightmap image (hirad_<object>, "
+                "on its lightmap UV map), made at the preview's texel density and kept "
+                "current by the live mode: the light at texel resolution"),
+               ("VERTEX_COLORS", "Vertex Colors", "Show the baked hirad_radiosity color "
+                "attribute: the light at the mesh's corners")],
+        description="What HiRad Preview shows; objects that cannot get a lightmap show their "
+        "baked vertex colors")
+    preview_texel_density: FloatProperty(
+        name="Preview Texel Density", default=0.0, min=0.0, soft_max=1024.0,
+        description="Texels per scene unit of length of the lightmap preview (separate from "
+        "the final bake's); 0 = automatic, about 25,000 texels over the scene")
+    live_method: EnumProperty(name="Live Method", items=METHOD_ITEMS, default="FE",
+                              description="How the live mode applies paint changes")
     preview_active: BoolProperty(name="Preview Active", default=False, options={"HIDDEN"})
     preview_color_type: StringProperty(name="Viewport Color Before Preview", default="",
                                        options={"HIDDEN"})
+    preview_shading_type: StringProperty(name="Viewport Shading Before Preview", default="",
+                                         options={"HIDDEN"})
 
 
 def solver_settings(props) -> core_settings.SolverSettings:

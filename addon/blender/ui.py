@@ -3,7 +3,7 @@
 import bpy
 
 from ..core.settings import UpdateMethod
-from . import operators, ops_lights, ops_sequence, session
+from . import lightmap_preview, operators, ops_lights, ops_sequence, session
 
 
 class HiRadPanel:
@@ -30,8 +30,12 @@ class VIEW3D_PT_hirad(HiRadPanel, bpy.types.Panel):
         column.operator("hirad.bake_vertex_colors", icon="GROUP_VCOL")
         if operators.is_registered("hirad.bake_lightmaps"):
             column.operator("hirad.bake_lightmaps", icon="TEXTURE")
-        column.operator("hirad.preview", icon="HIDE_OFF", depress=props.preview_active,
-                        text="Preview On" if props.preview_active else "Preview")
+        row = column.row(align=True)
+        row.operator("hirad.preview", icon="HIDE_OFF", depress=props.preview_active,
+                     text="Preview On" if props.preview_active else "Preview")
+        row.prop(props, "preview_target", text="")
+        if props.preview_target == "LIGHTMAPS":
+            column.prop(props, "preview_texel_density", text="Preview Density")
         _draw_status(layout, context)
 
 
@@ -119,9 +123,18 @@ class VIEW3D_PT_hirad_stats(HiRadPanel, bpy.types.Panel):
         for method in UpdateMethod:
             seconds = session.SESSION.update_seconds.get(method)
             rows.append((f"Last {method.name}", "-" if seconds is None else f"{seconds:.3f} s"))
+        kept = lightmap_preview.kept()
+        if kept is not None and kept.solver is result.solver:
+            rows.append(("Preview", f"{kept.texels:,} texels"
+                         + ("" if kept.settled else " (settling)")))
+        latency = ops_lights.LIVE.latency
+        if latency is not None:
+            rows.append(("Paint to pixels", f"{1e3 * latency.total:.1f} ms"))
         for label, value in rows:
             grid.label(text=label)
             grid.label(text=value)
+        if latency is not None:
+            layout.label(text=latency.summary())
 
 
 class VIEW3D_PT_hirad_paint(HiRadPanel, bpy.types.Panel):

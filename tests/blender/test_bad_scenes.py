@@ -88,6 +88,15 @@ def test_bake_before_solve():
 
 def test_preview_without_baked_colors():
     scenes.furnace_room()
+    bpy.context.scene.hirad.preview_target = "VERTEX_COLORS"
     assert_cancelled_with(operators.HIRAD_OT_preview, bpy.ops.hirad.preview,
                           "no object has baked colors")
+    assert not bpy.context.scene.hirad.preview_active
+
+
+def test_lightmap_preview_without_a_solution():
+    scenes.furnace_room()
+    assert bpy.context.scene.hirad.preview_target == "LIGHTMAPS"
+    assert_cancelled_with(operators.HIRAD_OT_preview, bpy.ops.hirad.preview,
+                          "run HiRad Solve")
     assert not bpy.context.scene.hirad.preview_active

@@ -44,6 +44,10 @@ def test_property_defaults():
     assert scene.quality == "MEDIUM" and scene.update_method == "AR" and scene.min_area == 0.0
     assert [i.identifier for i in scene.bl_rna.properties["update_method"].enum_items] == \
         ["AR", "FE", "NAIVE"]
+    assert scene.preview_target == "LIGHTMAPS" and scene.preview_texel_density == 0.0
+    assert [i.identifier for i in scene.bl_rna.properties["preview_target"].enum_items] == \
+        ["LIGHTMAPS", "VERTEX_COLORS"]
+    assert scene.live_method == "FE"
 
 
 def test_quality_preset_sets_the_fields():

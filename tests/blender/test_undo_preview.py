@@ -7,8 +7,9 @@
 
 import bpy
 import numpy as np
+import pytest
 import scenes
-from hirad.blender import bake, preview
+from hirad.blender import bake, lightmaps, preview
 from hirad.blender.export import export_scene
 from hirad.blender.session import SESSION
 
@@ -61,6 +62,7 @@ def test_undo_after_solve_bake_and_preview():
     np.testing.assert_allclose(baked(), 2.0, rtol=2e-3)
 
     slots_before = slot_state(bpy.data.objects["Room"])
+    bpy.context.scene.hirad.preview_target = "VERTEX_COLORS"
     assert with_undo(bpy.ops.hirad.preview) == {"FINISHED"}
     assert [s.material.name for s in bpy.data.objects["Room"].material_slots] == \
         [preview.MATERIAL_NAME] * 6
@@ -103,9 +105,29 @@ def build_preview_scene():
     return [room, bare, shared_a, shared_b]
 
 
-def test_preview_toggle_restores_material_slots_exactly():
+def test_undo_after_the_lightmap_preview():
+    scenes.furnace_room(0.5, 1.0)
+    set_settings(**FAST, preview_texel_density=4.0)
+    assert bpy.ops.hirad.solve() == {"FINISHED"}
+    bpy.ops.ed.undo_push(message="solved")
+    slots_before = slot_state(bpy.data.objects["Room"])
+    assert with_undo(bpy.ops.hirad.preview) == {"FINISHED"}
+    marks = [s.material.get(preview.LIGHTMAP_MARK) for s in bpy.data.objects["Room"].material_slots]
+    assert marks == ["Room"] * 6
+    # The furnace's radiance 2 everywhere, in every texel of the image.
+    image = lightmaps.find_lightmap_image("Room")
+    rgb = np.array(image.pixels[:]).reshape(-1, 4)[:, :3]
+    np.testing.assert_allclose(rgb[rgb.sum(axis=1) > 0], 2.0, rtol=2e-3)
+    bpy.ops.ed.undo()
+    assert slot_state(bpy.data.objects["Room"]) == slots_before
+    assert not bpy.context.scene.hirad.preview_active
+    assert not [m for m in bpy.data.materials if m.get(preview.LIGHTMAP_MARK) is not None]
+
+
+@pytest.mark.parametrize("target", ["VERTEX_COLORS", "LIGHTMAPS"])
+def test_preview_toggle_restores_material_slots_exactly(target):
     objects = build_preview_scene()
-    set_settings(**FAST)
+    set_settings(**FAST, preview_target=target, preview_texel_density=4.0)
     assert bpy.ops.hirad.solve() == {"FINISHED"}
     assert bpy.ops.hirad.bake_vertex_colors() == {"FINISHED"}
     before = {obj.name: slot_state(obj) for obj in objects}
@@ -116,7 +138,11 @@ def test_preview_toggle_restores_material_slots_exactly():
     assert bpy.context.scene.hirad.preview_active
     for obj in objects:
         assert len(obj.material_slots) >= 1
-        assert all(s.material.name == preview.MATERIAL_NAME for s in obj.material_slots)
+        if target == "VERTEX_COLORS":
+            assert all(s.material.name == preview.MATERIAL_NAME for s in obj.material_slots)
+        else:  # the lightmap of the object, or of the mesh's first user for a shared mesh
+            assert all(s.material.get(preview.LIGHTMAP_MARK) is not None
+                       for s in obj.material_slots)
     # While the preview shows, the export still reads the user's materials.
     assert export_scene(bpy.context).content_hash() == hash_before
     assert bpy.ops.hirad.bake_vertex_colors() == {"FINISHED"}
