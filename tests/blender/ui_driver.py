@@ -1,6 +1,6 @@
 """A second Blender with its UI, for what needs a window (timers, modal operators).
 
-`run(tmp_path, driver, **names)` starts Blender on a virtual X display (xvfb-run;
+`run(tmp_path, driver, blend="", **names)` starts Blender (opening `blend` if given) on a virtual X display (xvfb-run;
 `tools/install-deps.sh blender` installs it) with a script made of the given names, PRELUDE
 and `driver`: the test's own `advance()`, called on a timer by `run_steps(advance,
 interval)`, which fills the dict `report` and, at the end, calls `finish()` (write it, quit)
@@ -60,13 +60,15 @@ def run_steps(step, interval):
 """
 
 
-def run(tmp_path, driver: str, **names) -> dict:
+def run(tmp_path, driver: str, blend: str = "", **names) -> dict:
+    """blend: a .blend for Blender to open (with its UI) before the script runs."""
     out = tmp_path / "report.json"
     script = tmp_path / "driver.py"
     values = dict(HERE=HERE, OUT=str(out), **names)
     script.write_text("".join(f"{k} = {v!r}\n" for k, v in values.items()) + PRELUDE + driver)
     proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1024x768x24",
-                           bpy.app.binary_path, "--factory-startup", "-P", str(script)],
+                           bpy.app.binary_path, "--factory-startup"] + ([blend] if blend else [])
+                          + ["-P", str(script)],
                           env=dict(os.environ), capture_output=True, text=True, timeout=300)
     assert out.exists(), proc.stdout[-2000:] + proc.stderr[-2000:]
     report = json.loads(out.read_text())
