@@ -297,21 +297,25 @@ def add_painted_lights(context):
     - A mask (`hirad.emit_mask` over `hirad.emit_uv_map`) or vertex paint (`hirad_emit`):
       each material slot of the object gets a copy whose surface adds an Emission of the
       image / attribute color x `hirad.emit_strength`.
-    - A stencil: a render copy of its mesh (excluded from HiRad) whose material is the
-      Emission stencil_color x stencil_strength plus the Diffuse BSDF of the surface under it
-      (found by a ray along the stencil's normal), so it reflects as that surface does.
+    - A stencil: a render copy of its mesh (excluded from HiRad) whose polygons each have
+      the material of the surface under them (found by a ray along the polygon's normal, the
+      surface's own material, as HiRad's face keeps it) plus the Emission stencil_color x
+      stencil_strength, so the copy reflects (and emits) as that surface does and shadows it.
     All emission is made one-sided (make_emission_one_sided). Stencil copies face the side
     their surface faces.
     """
     made_objects, made_materials = [], []
     depsgraph = context.evaluated_depsgraph_get()
     scene = context.scene
+    originals = {(obj.name, k): slot.material for obj in scene.objects if obj.type == "MESH"
+                 for k, slot in enumerate(obj.material_slots)}
     for obj in list(scene.objects):
         if obj.type != "MESH":
             continue
         props = obj.hirad
         if props.is_stencil:
-            made_objects.append(_stencil_for_cycles(context, depsgraph, obj, made_materials))
+            made_objects.append(_stencil_for_cycles(context, depsgraph, obj, originals,
+                                                     made_materials))
             continue
         factory = None
         if props.emit_mask is not None:
@@ -346,56 +350,113 @@ def add_painted_lights(context):
     return made_objects, made_materials
 
 
-def _stencil_for_cycles(context, depsgraph, stencil, made_materials):
+STENCIL_SURFACE_SEARCH = 1e-2  # scene units: how far from a stencil its surface is looked for
+
+
+def _surface_under(context, depsgraph, centre, normal, skip):
+    """(object, polygon index, hit normal (3,)) of the nearest surface within
+    STENCIL_SURFACE_SEARCH of `centre` along +-`normal`, or None. Hits on objects named in
+    `skip` are stepped over: a ray started in a stencil's own plane hits the stencil (and its
+    render copy) at distance 0."""
+    best = None
+    for direction in (-normal, normal):
+        origin, travelled = centre.copy(), 0.0
+        while travelled < STENCIL_SURFACE_SEARCH:
+            hit, location, hit_normal, index, hit_obj, _ = context.scene.ray_cast(
+                depsgraph, origin.tolist(), direction.tolist(),
+                distance=STENCIL_SURFACE_SEARCH - travelled)
+            if not hit:
+                break
+            location = np.array(location)
+            step = float(np.dot(location - origin, direction))
+            if hit_obj.original.name in skip:
+                nudge = 1e-6 * max(1.0, float(np.abs(location).max()))
+                origin = location + nudge * direction
+                travelled += step + nudge
+                continue
+            if best is None or travelled + step < best[0]:
+                best = (travelled + step, hit_obj.original, index, np.array(hit_normal))
+            break
+    return None if best is None else best[1:]
+
+
+def _stencil_for_cycles(context, depsgraph, stencil, originals, made_materials):
+    """The render copy of one stencil (see add_painted_lights). Each polygon takes the
+    material of the surface under its centre (`originals`: (object name, slot) -> the slot's
+    material before add_painted_lights changed any) plus Emission(stencil_color x
+    stencil_strength), and faces the way that surface faces. Raises ValueError for a polygon
+    with no surface within STENCIL_SURFACE_SEARCH: HiRad lights no face from it, and Cycles
+    would not know what it reflects."""
+    import bmesh
+
     mesh = stencil.data.copy()
-    obj = bpy.data.objects.new(f"{stencil.name} (Cycles)", mesh)
+    name = f"{stencil.name} (Cycles)"
+    matrix = np.array(stencil.matrix_world)
+    color = np.array(stencil.hirad.stencil_color)
+    strength = float(stencil.hirad.stencil_strength)
+    materials, material_index, flip = {}, [], []
+    for polygon in mesh.polygons:
+        world = np.array([matrix[:3, :3] @ np.array(mesh.vertices[v].co) + matrix[:3, 3]
+                          for v in polygon.vertices])
+        centre = world.mean(axis=0)
+        normal = np.zeros(3)
+        for a, b in zip(world, np.roll(world, -1, axis=0)):
+            normal += np.cross(a, b)
+        normal /= np.linalg.norm(normal)
+        surface = _surface_under(context, depsgraph, centre, normal, {stencil.name, name})
+        if surface is None:
+            raise ValueError(f"stencil '{stencil.name}' polygon {polygon.index}: no surface "
+                             f"within {STENCIL_SURFACE_SEARCH} of it")
+        hit_obj, index, hit_normal = surface
+        flip.append(bool(np.dot(hit_normal, normal) < 0))  # face the way the surface faces
+        polygons = hit_obj.data.polygons  # the evaluated mesh's index, on the original's
+        slot = polygons[min(index, len(polygons) - 1)].material_index \
+            if hit_obj.material_slots else -1
+        under = originals.get((hit_obj.name, min(slot, len(hit_obj.material_slots) - 1)))
+        if under not in materials:
+            materials[under] = _stencil_material(under, color, strength,
+                                                 f"{name} on {getattr(under, 'name', '-')}")
+            made_materials.append(materials[under])
+        material_index.append(list(materials).index(under))
+    bm = bmesh.new()
+    bm.from_mesh(mesh)
+    bm.faces.ensure_lookup_table()
+    bmesh.ops.reverse_faces(bm, faces=[f for f, turn in zip(bm.faces, flip) if turn])
+    bm.to_mesh(mesh)
+    bm.free()
+    mesh.materials.clear()
+    for material in materials.values():
+        mesh.materials.append(material)
+    mesh.polygons.foreach_set("material_index", np.array(material_index, np.int32))
+    mesh.update()
+    obj = bpy.data.objects.new(name, mesh)
     obj.matrix_world = stencil.matrix_world
     obj.hirad.exclude = True
     context.scene.collection.objects.link(obj)
-    matrix = np.array(stencil.matrix_world)
-    polygon = mesh.polygons[0]
-    centre = matrix[:3, :3] @ np.array(polygon.center) + matrix[:3, 3]
-    normal = matrix[:3, :3] @ np.array(polygon.normal)
-    normal /= np.linalg.norm(normal)
-    surface = None
-    for direction in (-normal, normal):
-        hit, _, hit_normal, index, hit_obj, _ = context.scene.ray_cast(
-            depsgraph, centre.tolist(), direction.tolist(), distance=1e-2)
-        if hit and hit_obj.original is not stencil and hit_obj.original is not obj:
-            surface = (hit_obj.original, index, np.array(hit_normal))
-            break
-    color = np.array(stencil.hirad.stencil_color)
-    reflectance = (0.0, 0.0, 0.0)
-    if surface is not None:
-        hit_obj, index, hit_normal = surface
-        if np.dot(hit_normal, normal) < 0:  # face the way the surface faces
-            mesh.flip_normals()
-        slot = hit_obj.material_slots[hit_obj.data.polygons[index].material_index] \
-            if hit_obj.material_slots else None
-        if slot is not None and slot.material is not None and slot.material.node_tree:
-            bsdf = next((n for n in slot.material.node_tree.nodes
-                         if n.type == "BSDF_DIFFUSE"), None)
-            if bsdf is not None:
-                reflectance = tuple(bsdf.inputs["Color"].default_value[:3])
-    material = bpy.data.materials.new(f"{stencil.name} (Cycles)")
-    if bpy.app.version < (5, 0, 0):  # 5.0 deprecates use_nodes: materials always use nodes
-        material.use_nodes = True
-    tree = material.node_tree
-    tree.nodes.clear()
-    diffuse = tree.nodes.new("ShaderNodeBsdfDiffuse")
-    diffuse.inputs["Color"].default_value = (*reflectance, 1.0)
-    emission = tree.nodes.new("ShaderNodeEmission")
-    emission.inputs["Color"].default_value = (*color, 1.0)
-    emission.inputs["Strength"].default_value = stencil.hirad.stencil_strength
-    add = tree.nodes.new("ShaderNodeAddShader")
-    output = tree.nodes.new("ShaderNodeOutputMaterial")
-    tree.links.new(diffuse.outputs[0], add.inputs[0])
-    tree.links.new(emission.outputs[0], add.inputs[1])
-    tree.links.new(add.outputs[0], output.inputs["Surface"])
-    mesh.materials.clear()
-    mesh.materials.append(material)
-    made_materials.append(material)
     return obj
+
+
+def _stencil_material(under, color, strength, name):
+    """The surface material `under` (None: black) + Emission(color x strength)."""
+    if under is None or under.node_tree is None:
+        under = bpy.data.materials.new(name)
+        if bpy.app.version < (5, 0, 0):  # 5.0 deprecates use_nodes: materials use nodes
+            under.use_nodes = True
+        under.node_tree.nodes.clear()
+        under.node_tree.nodes.new("ShaderNodeOutputMaterial")
+        made = under
+    else:
+        made = None
+
+    def constant(tree):
+        rgb = tree.nodes.new("ShaderNodeRGB")
+        rgb.outputs[0].default_value = (*color, 1.0)
+        return rgb.outputs[0]
+
+    copy = _add_emission(under, constant, strength, name)
+    if made is not None:
+        bpy.data.materials.remove(made)
+    return copy
 
 
 def _corner_uvs(source, loops, uv_map):
