@@ -36,9 +36,9 @@ TARGET_UPDATE = {"AR": 0.02, "FE": 0.03}
 # the worst face power ratio's distance from 1).
 BOUNDS = {
     ("cornell", "BASE"): (0.020, 0.080, 0.026),  # 1.50%, 6.92%, 0.9843
-    ("cornell_painted", "NAIVE"): (0.077, 0.077, 0.096),  # 7.12%, 6.69%, 1.0855
-    ("cornell_painted", "AR"): (0.059, 0.096, 0.088),  # 5.41%, 8.54%, 1.0777
-    ("cornell_painted", "FE"): (0.059, 0.101, 0.132),  # 5.37%, 9.10%, 1.1214
+    ("cornell_painted", "NAIVE"): (0.021, 0.077, 0.024),  # 1.58%, 6.67%, 1.0134
+    ("cornell_painted", "AR"): (0.034, 0.116, 0.035),  # 2.86%, 10.57%, 0.9751
+    ("cornell_painted", "FE"): (0.038, 0.126, 0.057),  # 3.23%, 11.53%, 1.0469
     ("office", "NAIVE"): (0.019, 0.041, 0.016),  # 1.36%, 3.02%, 0.9945
     ("office", "AR"): (0.029, 0.081, 0.033),  # 2.39%, 7.02%, 0.9773
     ("office", "FE"): (0.029, 0.080, 0.032),  # 2.34%, 6.98%, 0.9781
@@ -122,11 +122,8 @@ def test_hirad_matches_the_stored_cycles_reference(name):
                                     abs(on[0].worst_ratio - 1.0), bound[2])):
             if not value <= limit:
                 failures.append(f"{method}: {what} {value:.2%} > {limit:.1%}")
-        # The final gather is the better answer, but where the solution itself is off:
-        # with the painted window and blob, NAIVE's solution reflects 4.9% more than Cycles
-        # (AR / FE 3.4%), which the gather keeps and the reconstruction's own losses hide
-        # in part (the excess is not explained yet: docs/validation.md).
-        if (name, method) != ("cornell_painted", "NAIVE") and not on[0].rel_l2 < on[1].rel_l2:
+        # The final gather is the better answer.
+        if not on[0].rel_l2 < on[1].rel_l2:
             failures.append(f"{method}: gathered {on[0].rel_l2:.2%} not below reconstructed "
                             f"{on[1].rel_l2:.2%}")
     print(f"\n{name}: reference {int(ref['samples'])} samples (Blender {ref['blender']}, "
