@@ -106,6 +106,52 @@ def test_removed_light_and_edit_batches(rays):
     assert rel_l2(pts.radiance(), s.radiosity_at(faces, points)) < 0.01
 
 
+def disc_mask(cx, cy, radius, size=64):
+    """A (size, size) mask: 1 inside the disc (pixel units), 0 outside."""
+    yy, xx = np.mgrid[0:size, 0:size] + 0.5
+    return (((xx - cx) ** 2 + (yy - cy) ** 2) < radius ** 2).astype(np.float32)
+
+
+BACK_UVS = np.array([(0.0, 0), (1, 0), (1, 1), (0, 1)])  # the back wall's corners' UVs
+
+
+@pytest.mark.parametrize("method", ["fe", "ar", "naive"])
+def test_prepared_follows_light_edits_as_a_fresh_gather(method, rays):
+    # Polygon and mask lights added, edited (remove + add, a new id each time) and removed
+    # on the back wall and the left wall: after each update the prepared samples follow a
+    # fresh gather of the same points (the links to a face with a new light gathered again,
+    # the others kept, their rays where the light was when they were cast). Measured, no
+    # rays / 16 rays: at most 1e-7 / 2.3e-3 (FE), 1e-7 / 1.3e-3 (AR), 1e-7 / 8e-8 (naive,
+    # which gathers every sample again).
+    s = builders.solve(small_room(), visibility_rays=rays)
+    faces, points = leaf_points(s, 1000)
+    pts = s.sample_points(faces, points)
+    errors = []
+
+    def check():
+        got = pts.radiance()
+        fresh = s.radiosity_at(faces, points, gather=True)
+        errors.append(rel_l2(got, fresh))
+
+    quad = s.add_light(BACK, QUAD, (3, 3, 3), method)
+    check()
+    mask = s.add_mask_light(BACK, disc_mask(20, 40, 12), BACK_UVS, (2, 1, 2), method=method)
+    check()
+    [quad] = s.edit_lights(add=[{"face": BACK, "polygon": QUAD - (0.3, 0.1, 0),
+                                 "emission": (3, 3, 3)}], remove=[quad], method=method)
+    check()
+    [mask] = s.edit_lights(add=[{"face": BACK, "mask": disc_mask(24, 36, 14), "uvs": BACK_UVS,
+                                 "emission": (2, 1, 2)}], remove=[mask], method=method)
+    check()
+    s.add_light(LEFT, TRIANGLE, (2, 4, 2), method)
+    check()
+    s.remove_light(quad, method)
+    check()
+    s.remove_light(mask, method)
+    check()
+    assert max(errors) < (1e-4 if rays == 0 else 5e-3)
+
+
 def test_naive_update_regathers_every_sample():
     s = builders.solve(small_room())
     faces, points = leaf_points(s, 800)
