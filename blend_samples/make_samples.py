@@ -6,7 +6,8 @@ Run with Blender (the add-on is enabled from this tree if it is not installed):
 
 All three are in metres, z up, with Diffuse BSDF materials (HiRad's reflectance is the
 Diffuse color; Cycles renders them Lambertian too) and emitting materials as Emission shaders
-(radiance W sr^-1 m^-2 = color x strength). Each has a camera and a black world.
+(radiance W sr^-1 m^-2 = color x strength). Each has a camera and a black world, and opens ready: solved, with the HiRad lightmap
+preview on, seen through the camera in Material Preview (open_ready).
 
 - cornell_box.blend: the Cornell box data of scenes/cornell_box.obj (millimetres, y up) scaled
   by 0.001 and turned z up, one object per OBJ group; its ceiling light is an Emission
@@ -301,7 +302,33 @@ def render_settings(resolution=(320, 320)):
     cycles_reference.black_world(scene)
 
 
+def open_ready():
+    """The file opens showing its light: solved once at its settings, the HiRad lightmap
+    preview on (its images packed into the file, so they show before any solve), every 3D
+    view looking through the camera in Material Preview with the sidebar open; the add-on
+    turns the sidebar to its HiRad tab when the file opens (scene["hirad_sidebar"],
+    blender/handlers.py; Blender 4.1+, whose regions let a script pick their tab)."""
+    from hirad.blender import lightmap_preview, lightmaps
+
+    scene = bpy.context.scene
+    assert bpy.ops.hirad.solve() == {"FINISHED"}
+    assert bpy.ops.hirad.preview() == {"FINISHED"}
+    for item in lightmap_preview.kept().objects:
+        image = lightmaps.find_lightmap_image(item.name)
+        image.file_format = "OPEN_EXR"
+        image.pack()
+    for screen in bpy.data.screens:
+        for area in screen.areas:
+            for space in area.spaces:
+                if space.type == "VIEW_3D":
+                    space.shading.type = "MATERIAL"
+                    space.region_3d.view_perspective = "CAMERA"
+                    space.show_region_ui = True
+    scene["hirad_sidebar"] = True
+
+
 def save(name):
+    open_ready()
     path = os.path.join(HERE, f"{name}.blend")
     bpy.context.preferences.filepaths.save_version = 0  # no .blend1 backup next to it
     bpy.ops.wm.save_as_mainfile(filepath=path, compress=True, check_existing=False)

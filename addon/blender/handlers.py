@@ -15,6 +15,7 @@ from . import lightmap_preview
 from .session import SESSION
 
 CHECK_INTERVAL = 0.5  # s between timer runs
+SIDEBAR_MARK = "hirad_sidebar"  # scene custom property: open the file on the HiRad tab
 QUIET_TIME = 1.0  # s without updates before the export check
 
 _last_update = [0.0]
@@ -25,6 +26,28 @@ _dirty = [False]
 def _on_load_post(*_args):
     SESSION.clear()
     lightmap_preview.clear()
+    scene = bpy.context.scene
+    if not bpy.app.background and scene is not None and scene.get(SIDEBAR_MARK):
+        # The panels' tabs exist once the sidebar has drawn: pick HiRad's a moment later.
+        bpy.app.timers.register(_show_hirad_tab, first_interval=0.2)
+
+
+def _show_hirad_tab():
+    """A file marked SIDEBAR_MARK (the samples) opens on the sidebar's HiRad tab where
+    Blender lets a script choose a region's tab (Region.active_panel_category, 4.1+)."""
+    window_manager = bpy.context.window_manager
+    for window in getattr(window_manager, "windows", ()):
+        for area in window.screen.areas:
+            if area.type != "VIEW_3D":
+                continue
+            for region in area.regions:
+                if region.type == "UI" and hasattr(region, "active_panel_category"):
+                    try:
+                        region.active_panel_category = "HiRad"
+                    except (TypeError, AttributeError):
+                        pass
+                    region.tag_redraw()
+    return None
 
 
 @persistent

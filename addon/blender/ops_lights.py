@@ -189,9 +189,10 @@ def _after_solve(result):
 
 def _refresh_preview(result):
     """session.COMMIT_HOOKS, after _after_solve: a lightmap preview that shows is made again
-    for the new solution, painted lights included."""
+    for the new solution, painted lights included. Not in `blender -b`, where nobody looks and
+    a pipeline's solves would pay for it: a script there toggles hirad.preview."""
     context = bpy.context
-    if context.scene is None or context.scene.name != result.scene_name \
+    if bpy.app.background or context.scene is None or context.scene.name != result.scene_name \
             or not lightmap_preview.showing(context):
         lightmap_preview.clear()  # the old solution's samples: nothing shows them
         return
