@@ -44,7 +44,11 @@ MATERIAL_MARK = preview.LIGHTMAP_MARK  # custom property of the preview's materi
 # (the Cornell box: about 64 x 64 on each wall).
 PREVIEW_TEXELS = 25_000
 MIN_SIZE, MAX_SIZE = 8, 2048  # a preview image's side, texels
-EXACT_NEW_LIGHTS = False
+# A new light's shape at each texel (solver.sample_points' new_light_shapes) costs a quadtree
+# per link for a mask: on the Cornell box at 40 texels a metre 0.4 s a paint change instead of
+# 4 ms, for the direct light of unshadowed receivers alone (the ceiling next to a new patch
+# 24% -> 1%; shadows need rays). The preview settles instead.
+NEW_LIGHT_SHAPES = False
 
 
 class PreviewError(RuntimeError):
@@ -242,8 +246,8 @@ def prepare(solver, samples, gather: str) -> Optional[core_lightmap.PreparedLigh
     block = core_lightmap.GATHER_MODES[gather].get("block")
     if block is None:
         return None
-    return core_lightmap.PreparedLightmap(solver, samples, block,
-                                          exact_new_lights=EXACT_NEW_LIGHTS)
+    return core_lightmap.PreparedLightmap(solver, samples, block, exact_new_lights=False,
+                                          new_light_shapes=NEW_LIGHT_SHAPES)
 
 
 def build(context, result, density: float, options: lightmaps.LightmapOptions) -> LightmapPreview:

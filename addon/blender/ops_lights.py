@@ -343,11 +343,13 @@ def live_tick(context):
     latency = Latency(read=read, update=update)
     if lightmaps_on and outcome.changed_anything:
         try:
+            kept = lightmap_preview.kept()
             state = lightmap_preview.current_preview(
                 context, result, lightmaps.lightmap_options(context.scene.hirad))
             state.lights_changed()
             times = state.refresh()
-            lightmap_preview.show(state)
+            if state is not kept:  # made again here: its materials too
+                lightmap_preview.show(state)
         except (lightmap_preview.PreviewError, ValueError) as error:
             LIVE.state, LIVE.message = "ERROR", f"lightmap preview: {error}"
             return "ERROR", outcome

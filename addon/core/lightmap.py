@@ -588,10 +588,11 @@ class PreparedLightmap:
     gather_plan's gathered texels as prepared samples (solver.sample_points, refreshed by a
     sparse product), the others interpolated from them as gather_plan decided when this was
     made. values() equals bake's texels for the solution it was made on (to float rounding)
-    and follows the solver's updates after (exact_new_lights: as solver.sample_points)."""
+    and follows the solver's updates after (exact_new_lights, new_light_shapes: as
+    solver.sample_points)."""
 
     def __init__(self, solver, samples, block=GATHER_BLOCK, tolerance=GATHER_TOLERANCE,
-                 exact_new_lights=True):
+                 exact_new_lights=True, new_light_shapes=False):
         self.solver = solver
         self.samples = samples
         self.prepared = []  # (sample indices, SamplePoints) per gather_plan level
@@ -599,7 +600,8 @@ class PreparedLightmap:
         def gather(index):
             points = solver.sample_points(np.ascontiguousarray(samples.face_id[index]),
                                           np.ascontiguousarray(samples.point[index]),
-                                          exact_new_lights=exact_new_lights)
+                                          exact_new_lights=exact_new_lights,
+                                          new_light_shapes=new_light_shapes)
             self.prepared.append((index, points))
             return points.radiance()
 

@@ -468,14 +468,14 @@ struct PySamplePoints {
 };
 
 PySamplePoints samplePoints(PySolver& self, py::handle faceIds, py::handle points,
-                            bool exactNewLights) {
+                            bool exactNewLights, bool newLightShapes) {
     const auto [faces, pts] = pointQuery(self, faceIds, points, "sample_points");
     BusyGuard guard(self);
     requireSolved(self, "sample_points");
     PySamplePoints out;
     out.solver = &self;
     py::gil_scoped_release release;
-    out.samples = self.solver->samplePoints(faces, pts, -1, exactNewLights);
+    out.samples = self.solver->samplePoints(faces, pts, -1, exactNewLights, newLightShapes);
     return out;
 }
 
@@ -996,7 +996,8 @@ Returns (K, 3) float64 radiance. Raises RuntimeError before solve().)doc")
             "light's coverage there, exact as in radiosity_at; 0 where another face covers the "
             "face). Arguments as radiosity_at.")
         .def("sample_points", &samplePoints, py::arg("face_ids"), py::arg("points"),
-             py::arg("exact_new_lights") = true, py::keep_alive<0, 1>(),
+             py::arg("exact_new_lights") = true, py::arg("new_light_shapes") = false,
+             py::keep_alive<0, 1>(),
              R"doc(Prepared samples: the final gather at fixed points, kept current.
 
 face_ids, points: as radiosity_at. Gathers the points now (as radiosity_at with
@@ -1010,7 +1011,10 @@ update or solve(). A point's own emission is always exact.
 exact_new_lights=False: a light added later reaches the points through the
 radiosities alone (its mean coverage of the sources' elements; the links'
 rays kept), a sparse product even then: for sequences whose lights change
-at every frame. Returns a SamplePoints.)doc")
+at every frame. new_light_shapes=True (with exact_new_lights=False): such a
+light also brings its exact coverage of each source (its shape at the
+point) times the visibility the link's rays found when gathered: no new
+rays (live previews). Returns a SamplePoints.)doc")
         .def(
             "face_radiosity",
             [](PySolver& s) {

@@ -21,6 +21,7 @@
 #include <mutex>
 
 #include "cluster.h"
+#include "formfactor_internal.h"
 #include "sampling.h"
 #include "solver_impl.h"
 #include "state.h"
@@ -46,6 +47,7 @@ struct LinkRecord {
     int node;    // the list it is on (an element, or ~cluster)
     int source;  // with formFactor, what identifies the link on that list
     float formFactor;
+    float visibility;  // of its rays when gathered (1 for a dark one)
     int numTerms;
     int numLights;
     bool dark;
@@ -77,6 +79,7 @@ struct SamplePoints::Data {
     std::vector<SampleRecord> samples;
     int rays = 0;
     bool exactNewLights = true;
+    bool newLightShapes = false;
     std::uint64_t revision = 0;
     bool fresh = false;  // radiance holds the values of `revision`
     std::vector<Rgb> radiance;
@@ -98,6 +101,7 @@ struct RefreshContext {
     std::vector<Eigen::Array3f> elementValue, clusterValue;
     int rays = 0;
     bool exactNewLights = true;
+    bool newLightShapes = false;
     mutable std::once_flag samplingOnce;
     mutable LightSampling sampling;
     const LightSampling& lightSampling() const {
@@ -176,7 +180,7 @@ void gatherLink(const RefreshContext& c, const SampleRecord& s, const Element& a
     }
     for (const auto& [id, w] : lightWeights) lights.push_back({id, float(v * w)});
     maxElement = std::max(maxElement, l.source);
-    links.push_back({node, l.source, l.formFactor, static_cast<int>(light.terms.size()),
+    links.push_back({node, l.source, l.formFactor, float(v), static_cast<int>(light.terms.size()),
                      static_cast<int>(lightWeights.size()), dark});
 }
 
@@ -240,6 +244,26 @@ bool newLightOnSources(const RefreshContext& c, const SampleRecord& s) {
     return false;
 }
 
+// The lights added since sample s's gather on element source l.source's
+// face, by their exact coverage of it (lightPartWeight) times the visibility
+// the link's rays found when gathered: appended to the light terms of its
+// record `rec` (the last one). No rays: the light's shape at the point, with
+// the shadows as they were.
+void addNewLightShapes(const RefreshContext& c, const SampleRecord& s, const Element& at,
+                       const Link& l, LinkRecord& rec, std::vector<LightTerm>& lights) {
+    const SolverState& st = c.st;
+    const Element& src = st.elements[l.source];
+    const double f =
+        pointToPolygonFormFactor(at.centroid, at.normal, src.corners, src.numCorners, src.normal);
+    for (const LightRecord* lr : c.lightsOn[src.face]) {
+        if (lr->id < s.lightsSeen) continue;
+        const double w = lightPartWeight(st, at, l, f, *lr);
+        if (w == 0) continue;
+        lights.push_back({lr->id, float(rec.visibility * w)});
+        ++rec.numLights;
+    }
+}
+
 // Brings sample s's records up to the current links: a link still on its
 // list keeps its records, but for a dark one that has light now and one
 // from an element source on whose face a light was added since (its rays
@@ -249,9 +273,11 @@ bool newLightOnSources(const RefreshContext& c, const SampleRecord& s) {
 bool relinkSample(const RefreshContext& c, SampleRecord& s, RefreshCounts& counts,
                   RayCounter& counter) {
     const SolverState& st = c.st;
-    const bool newLights = c.exactNewLights && newLightOnSources(c, s);
+    const bool anyNew = newLightOnSources(c, s);
+    const bool newLights = c.exactNewLights && anyNew;
+    const bool newShapes = !c.exactNewLights && c.newLightShapes && anyNew;
     // The fast path: every list as it was, no dark record lit, no new light.
-    bool same = !newLights;
+    bool same = !newLights && !newShapes;
     {
         size_t r = 0, t = 0, g = 0;
         forEachChainList(st, s.leaf, [&](int node, const std::vector<Link>& list) {
@@ -312,6 +338,9 @@ bool relinkSample(const RefreshContext& c, SampleRecord& s, RefreshCounts& count
             terms.insert(terms.end(), s.terms.begin() + termAt[r], s.terms.begin() + termAt[r + 1]);
             lights.insert(lights.end(), s.lights.begin() + lightAt[r],
                           s.lights.begin() + lightAt[r + 1]);
+            if (newShapes && !s.links[r].dark && lightNewOn(c, s, l.source)) {
+                addNewLightShapes(c, s, at, l, links.back(), lights);
+            }
             maxElement = std::max(maxElement, s.links[r].source);
             for (size_t k = termAt[r]; k < termAt[r + 1]; ++k) {
                 maxElement = std::max(maxElement, s.terms[k].node);
@@ -352,6 +381,7 @@ void SamplePoints::refresh(bool whole) {
     const SolverState& st = impl.solvedState();
     RefreshContext c(st, impl, data_->rays);
     c.exactNewLights = data_->exactNewLights;
+    c.newLightShapes = data_->newLightShapes;
     std::vector<SampleRecord>& samples = data_->samples;
     data_->radiance.resize(samples.size());
     std::atomic<std::int64_t> regathered{0}, relinked{0}, linksGathered{0};
@@ -412,12 +442,13 @@ SamplePoints::Stats SamplePoints::stats() const {
 
 std::unique_ptr<SamplePoints> Solver::samplePoints(const std::vector<int>& faces,
                                                    const std::vector<Vec3>& points, int raysPerLink,
-                                                   bool exactNewLights) const {
+                                                   bool exactNewLights, bool newLightShapes) const {
     const SolverState& st = impl_->solvedState();
     checkPointQueries(st, faces, points, "sample_points");
     auto data = std::make_unique<SamplePoints::Data>();
     data->rays = gatherRays(st, raysPerLink, "sample_points");
     data->exactNewLights = exactNewLights;
+    data->newLightShapes = newLightShapes;
     data->samples.resize(faces.size());
     for (size_t i = 0; i < faces.size(); ++i) {
         data->samples[i].face = faces[i];

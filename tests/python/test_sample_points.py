@@ -152,6 +152,35 @@ def test_prepared_follows_light_edits_as_a_fresh_gather(method, rays):
     assert max(errors) < (1e-4 if rays == 0 else 5e-3)
 
 
+@pytest.mark.parametrize("method", ["fe", "ar"])
+def test_new_light_shapes_without_rays(method, rays):
+    # exact_new_lights=False, new_light_shapes=True: a new light reaches each kept link by
+    # its exact coverage of the source times the link's visibility as gathered, no new rays.
+    # FE without rays: that is the fresh gather itself, where the radiosities alone
+    # (new_light_shapes=False) take each light as its mean over the elements it lies on.
+    # With rays the visibility kept (cast where the light was not) dominates, and AR's kept
+    # links still read the parts of their sources as they were before AR split them: both
+    # then stay where the radiosities alone are. Measured on the reflected light, shapes /
+    # radiosities alone / a fresh gather's exact_new_lights: FE 3e-7 / 1.2e-2 / 3e-7 without
+    # rays, 1.8e-2 / 1.9e-2 / 2.8e-3 with 16; AR 6.2e-3 / 6.1e-3 / 3e-7, 5.2e-3 / 5.2e-3 /
+    # 2.6e-3.
+    s = builders.solve(small_room(), visibility_rays=rays)
+    faces, points = leaf_points(s, 1000)
+    shapes = s.sample_points(faces, points, exact_new_lights=False, new_light_shapes=True)
+    plain = s.sample_points(faces, points, exact_new_lights=False)
+    s.add_light(BACK, QUAD, (3, 3, 3), method)
+    s.add_mask_light(LEFT, disc_mask(20, 40, 12), BACK_UVS, (2, 1, 2), method=method)
+    emission = s.emission_at(faces, points)
+    fresh = s.radiosity_at(faces, points, gather=True) - emission
+    error = rel_l2(shapes.radiance() - emission, fresh)
+    coarse = rel_l2(plain.radiance() - emission, fresh)
+    if method == "fe":  # FE changes no link: nothing is gathered again, no ray cast
+        assert shapes.stats()["links_gathered"] == 0
+        if rays == 0:
+            assert error < 1e-5 and coarse > 5e-3
+    assert error < 1.05 * coarse and error < 3e-2
+
+
 def test_naive_update_regathers_every_sample():
     s = builders.solve(small_room())
     faces, points = leaf_points(s, 800)

@@ -205,11 +205,14 @@ class Solver {
     // gathered now; see SamplePoints. exactNewLights false: a light added
     // later reaches the samples through the radiosities alone (its mean
     // coverage of the sources' parts, the rays kept), a sparse product even
-    // then: for sequences whose lights change at every frame.
+    // then: for sequences whose lights change at every frame; with
+    // newLightShapes also by its exact coverage of each source (its shape
+    // at the point), times the visibility the link's rays found when
+    // gathered: still no rays (live previews).
     std::unique_ptr<SamplePoints> samplePoints(const std::vector<int>& faces,
                                                const std::vector<Vec3>& points,
-                                               int raysPerLink = -1,
-                                               bool exactNewLights = true) const;
+                                               int raysPerLink = -1, bool exactNewLights = true,
+                                               bool newLightShapes = false) const;
 
     // Area-weighted mean outgoing radiance per input face (F entries; skipped
     // faces get their emission). This and the other queries throw
