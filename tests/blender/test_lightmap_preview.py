@@ -160,25 +160,27 @@ def test_live_step_repaints_the_preview_then_settles_to_a_bake():
     assert props.live_method == "FE"
 
 
-def test_preview_needs_a_current_solution():
+def test_preview_without_a_current_solution():
     open_cornell()
-    with pytest.raises(RuntimeError, match="no HiRad solution and no lightmap images"):
-        bpy.ops.hirad.preview()  # the operator reports the error and cancels
-    assert not bpy.context.scene.hirad.preview_active
-    assert bpy.ops.hirad.solve() == {"FINISHED"}
-    bpy.data.objects["tall_block"].location.x += 0.01  # geometry changed since the solve
-    with pytest.raises(RuntimeError, match="changed since the solve.*run HiRad Solve"):
-        bpy.ops.hirad.preview()
-    assert not bpy.context.scene.hirad.preview_active
-    assert bpy.ops.hirad.solve() == {"FINISHED"}
+    # The sample was saved with its preview's images packed: without a solution (the file
+    # just opened) those are shown.
+    packed = {name: pixels(name).copy() for name in ("back_wall", "floor")}
     assert bpy.ops.hirad.preview() == {"FINISHED"}
-    shown = preview_images()
-    # Without a solution (a file opened again) the images already there are shown.
-    assert bpy.ops.hirad.preview() == {"FINISHED"}  # off
-    SESSION.clear()
-    lightmap_preview.clear()
-    assert bpy.ops.hirad.preview() == {"FINISHED"}
-    for name, values in shown.items():
+    for name, values in packed.items():
         slot = bpy.data.objects[name].material_slots[0]
         assert slot.material.get(preview.LIGHTMAP_MARK) == name
         np.testing.assert_array_equal(pixels(name), values)
+    assert bpy.ops.hirad.preview() == {"FINISHED"}  # off
+    # A solution that no longer matches the scene is refused, as every operator does.
+    assert bpy.ops.hirad.solve() == {"FINISHED"}
+    bpy.data.objects["tall_block"].location.x += 0.01  # geometry changed since the solve
+    with pytest.raises(RuntimeError, match="changed since the solve.*run HiRad Solve"):
+        bpy.ops.hirad.preview()  # the operator reports the error and cancels
+    assert not bpy.context.scene.hirad.preview_active
+    # Without any images and no solution: nothing to show.
+    for image in [i for i in bpy.data.images if i.get(lightmaps.IMAGE_MARK) is not None]:
+        bpy.data.images.remove(image)
+    SESSION.clear()
+    with pytest.raises(RuntimeError, match="no HiRad solution and no lightmap images"):
+        bpy.ops.hirad.preview()
+    assert not bpy.context.scene.hirad.preview_active

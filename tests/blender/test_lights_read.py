@@ -192,7 +192,7 @@ def test_paint_panel_draws():
         drawn = []
         stand_in.layout = ui_driver.RecordingLayout(drawn)
         bpy.types.VIEW3D_PT_hirad_paint.draw(stand_in, bpy.context)
-        expected = ["paint_on_solve", "hirad.live_mode"]
+        expected = ["paint_on_solve", "hirad.live_mode", "live_method"]
         if not solved:
             expected.insert(0, "hirad.add_emit_attribute")
         assert drawn == expected
