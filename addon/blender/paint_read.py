@@ -574,14 +574,45 @@ def paint_lights(inputs: PaintInputs, exported: scene_data.ExportedScene) -> lis
             owners.append(item.name)
     if polygons:
         try:
-            lights += stencil.stencil_lights(scene_geometry(exported), polygons,
-                                             np.array(emissions), tolerance=inputs.tolerance)
+            lights += _stencil_lights(exported, polygons, np.array(emissions), inputs.tolerance)
         except ValueError as error:
             raise PaintError(f"stencils ({', '.join(sorted(set(owners)))}): {error}") from error
     if inputs.suns:
         lights += sun.lights_for(inputs.suns, inputs.sun_options, exported,
                                  scene_geometry(exported))
     return lights
+
+
+# The stencils' lights of the last few stencil layouts, by content: a live-mode tick that
+# changed only paint does not clip the stencils again (4 ms on the Cornell sample's window).
+_STENCIL_LIGHT_CACHE: dict = {}
+
+
+def _stencil_lights(exported, polygons, emissions, tolerance) -> list:
+    digest = hashlib.blake2b(digest_size=16)
+    digest.update(np.float64(tolerance).tobytes())
+    digest.update(np.ascontiguousarray(emissions, np.float64).tobytes())
+    for polygon in polygons:
+        digest.update(np.asarray(np.shape(polygon), np.int64).tobytes())
+        digest.update(np.ascontiguousarray(polygon, np.float64).tobytes())
+    key = (content_hash(exported), digest.hexdigest())
+    if key not in _STENCIL_LIGHT_CACHE:
+        lights = stencil.stencil_lights(scene_geometry(exported), polygons, emissions,
+                                        tolerance=tolerance)
+        while len(_STENCIL_LIGHT_CACHE) >= _MASK_LIGHT_CACHE_SIZE:
+            _STENCIL_LIGHT_CACHE.pop(next(iter(_STENCIL_LIGHT_CACHE)))
+        _STENCIL_LIGHT_CACHE[key] = lights
+    return _copies(_STENCIL_LIGHT_CACHE[key])
+
+
+def _copies(lights) -> list:
+    """Copies of cached lights: callers (LightSync) may hold on to them and must not share
+    the arrays."""
+    return [dataclasses.replace(light, emission=light.emission.copy(),
+                                mask=None if light.mask is None else light.mask.copy(),
+                                uvs=None if light.uvs is None else light.uvs.copy(),
+                                polygon=None if light.polygon is None else light.polygon.copy())
+            for light in lights]
 
 
 # The lights of the last few masks converted, by content: a mask that did not change between
@@ -599,12 +630,7 @@ def _mask_lights(exported: scene_data.ExportedScene, mask: MaskInput) -> list:
         while len(_MASK_LIGHT_CACHE) >= _MASK_LIGHT_CACHE_SIZE:
             _MASK_LIGHT_CACHE.pop(next(iter(_MASK_LIGHT_CACHE)))
         _MASK_LIGHT_CACHE[key] = lights
-    # Copies: callers (LightSync) may hold on to them and must not share the arrays.
-    return [dataclasses.replace(light, emission=light.emission.copy(),
-                                mask=None if light.mask is None else light.mask.copy(),
-                                uvs=None if light.uvs is None else light.uvs.copy(),
-                                polygon=None if light.polygon is None else light.polygon.copy())
-            for light in _MASK_LIGHT_CACHE[key]]
+    return _copies(_MASK_LIGHT_CACHE[key])
 
 
 def describe_face(exported: scene_data.ExportedScene, face: int) -> str:
