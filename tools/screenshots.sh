@@ -20,3 +20,6 @@ for sample in cornell_box office window_room; do
 done
 HIRAD_TEST_ARTIFACTS="$root/docs/img" bash tools/blender-tests.sh -q -k paint_stroke_shows
 echo "screenshots.sh: docs/img/live_preview.png"
+blender -b --factory-startup -P tools/shrink_png.py -- docs/img/*_open.png docs/img/live_preview.png \
+  >/dev/null 2>&1
+echo "screenshots.sh: scaled to half size"
