@@ -83,29 +83,8 @@ def lightmap_material(object_name: str, image_name: str, uv_map: str):
     if material is None:
         material = bpy.data.materials.new(MATERIAL_PREFIX + object_name)
         material[MATERIAL_MARK] = object_name
-    nodes, links = preview.empty_node_tree(material)
-    uv = nodes.new("ShaderNodeUVMap")
-    uv.uv_map = uv_map
-    texture = nodes.new("ShaderNodeTexImage")
-    texture.image = bpy.data.images[image_name]
-    texture.interpolation = "Linear"
-    texture.extension = "EXTEND"
-    emission = nodes.new("ShaderNodeEmission")
-    emission.inputs["Strength"].default_value = 1.0
-    output = nodes.new("ShaderNodeOutputMaterial")
-    uv.location, texture.location = (-700, 0), (-450, 0)
-    emission.location, output.location = (-150, 0), (100, 0)
-    links.new(uv.outputs["UV"], texture.inputs["Vector"])
-    links.new(texture.outputs["Color"], emission.inputs["Color"])
-    links.new(emission.outputs["Emission"], output.inputs["Surface"])
+    preview.image_emission_nodes(material, bpy.data.images[image_name], uv_map)
     return material
-
-
-def remove_unused_materials() -> None:
-    """Removes the preview's materials that no object uses any more."""
-    for material in [m for m in bpy.data.materials if m.get(MATERIAL_MARK) is not None]:
-        if material.users == 0:
-            bpy.data.materials.remove(material)
 
 
 @dataclasses.dataclass

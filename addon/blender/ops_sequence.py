@@ -424,26 +424,12 @@ def sequence_material(name: str, image, uv_map: str, first: int, last: int):
     if material is None:
         material = bpy.data.materials.new(title)
         material[SEQUENCE_MARK] = name
-    nodes, links = preview.empty_node_tree(material)
-    uv = nodes.new("ShaderNodeUVMap")
-    uv.uv_map = uv_map
-    texture = nodes.new("ShaderNodeTexImage")
-    texture.image = image
-    texture.interpolation = "Linear"
-    texture.extension = "EXTEND"
+    texture = preview.image_emission_nodes(material, image, uv_map)
     start, offset, duration = core_sequence.playback_image_user(first, last)
     user = texture.image_user
     user.frame_start, user.frame_offset, user.frame_duration = start, offset, duration
     user.use_auto_refresh = True
     user.use_cyclic = False
-    emission = nodes.new("ShaderNodeEmission")
-    emission.inputs["Strength"].default_value = 1.0
-    output = nodes.new("ShaderNodeOutputMaterial")
-    uv.location, texture.location = (-700, 0), (-450, 0)
-    emission.location, output.location = (-150, 0), (100, 0)
-    links.new(uv.outputs["UV"], texture.inputs["Vector"])
-    links.new(texture.outputs["Color"], emission.inputs["Color"])
-    links.new(emission.outputs["Emission"], output.inputs["Surface"])
     return material
 
 

@@ -26,6 +26,28 @@ def empty_node_tree(material):
     return material.node_tree.nodes, material.node_tree.links
 
 
+def image_emission_nodes(material, image, uv_map: str):
+    """Empties `material`'s node tree and makes it UV Map `uv_map` -> Image Texture `image`
+    (linear filtering, extended edges) -> Emission (strength 1) -> Material Output, so it
+    shows the image's radiance as is; returns the Image Texture node."""
+    nodes, links = empty_node_tree(material)
+    uv = nodes.new("ShaderNodeUVMap")
+    uv.uv_map = uv_map
+    texture = nodes.new("ShaderNodeTexImage")
+    texture.image = image
+    texture.interpolation = "Linear"
+    texture.extension = "EXTEND"
+    emission = nodes.new("ShaderNodeEmission")
+    emission.inputs["Strength"].default_value = 1.0
+    output = nodes.new("ShaderNodeOutputMaterial")
+    uv.location, texture.location = (-700, 0), (-450, 0)
+    emission.location, output.location = (-150, 0), (100, 0)
+    links.new(uv.outputs["UV"], texture.inputs["Vector"])
+    links.new(texture.outputs["Color"], emission.inputs["Color"])
+    links.new(emission.outputs["Emission"], output.inputs["Surface"])
+    return texture
+
+
 def preview_material():
     """The preview material: Attribute `hirad_radiosity` -> Emission (strength 1) -> Output,
     so Material Preview and renders show the baked radiance as is."""
