@@ -47,18 +47,18 @@ double cellRadius(const Element& cell, const Vec3& centre) {
 // quadtree splits where r covers it in part, and at the depth limit the
 // cell's form factor times its mean coverage.
 double regionFormFactor(const Element& at, const Element& cell, const Region& r, int depth) {
-    const Overlap overlap = r.classify(cell.corners, cell.numCorners);
+    // One coverage per cell: it classifies the cell and weighs it.
+    const double c = r.coverage(cell.corners, cell.numCorners);
+    const Overlap overlap = Region::classifyCoverage(c);
     if (overlap == Overlap::kDisjoint) return 0.0;
     const double f = pointToPolygonFormFactor(at.centroid, at.normal, cell.corners, cell.numCorners,
                                               cell.normal);
     if (overlap == Overlap::kContained || !(f > 0)) return f;
-    if (depth == 0) return r.coverage(cell.corners, cell.numCorners) * f;
+    if (depth == 0) return c * f;
     Vec3 centre = Vec3::Zero();
     for (int k = 0; k < cell.numCorners; ++k) centre += cell.corners[k];
     centre /= cell.numCorners;
-    if (cellRadius(cell, centre) < kRegionFarRatio * (centre - at.centroid).norm()) {
-        return r.coverage(cell.corners, cell.numCorners) * f;
-    }
+    if (cellRadius(cell, centre) < kRegionFarRatio * (centre - at.centroid).norm()) return c * f;
     double sum = 0;
     for (int k = 0; k < 4; ++k) {
         Element piece;

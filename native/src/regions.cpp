@@ -16,11 +16,14 @@
 namespace hirad {
 
 Overlap Region::classify(const Vec3* corners, int count) const {
+    return classifyCoverage(coverage(corners, count));
+}
+
+Overlap Region::classifyCoverage(double c) {
     // Seed paper Fig. 5. The tolerance absorbs the rounding of summed clip
     // areas, so a node exactly equal to (or exactly beside) a light classifies
     // as contained (disjoint) rather than partial.
     constexpr double kTol = 1e-9;
-    const double c = coverage(corners, count);
     if (c <= kTol) return Overlap::kDisjoint;
     if (c >= 1 - kTol) return Overlap::kContained;
     return Overlap::kPartial;

@@ -27,6 +27,8 @@ class Region {
     // Disjoint when coverage <= tol, contained when >= 1 - tol, else partial
     // (paper Fig. 5: Disjoint(R, Q), Contained(R, Q)). tol = 1e-9.
     Overlap classify(const Vec3* corners, int count) const;
+    // The same for a coverage already computed.
+    static Overlap classifyCoverage(double coverage);
 
     // The region's coverage at one point of the face's plane (the point is
     // projected onto it): for a polygon 1 inside (boundary included) and 0
