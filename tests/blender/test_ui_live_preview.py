@@ -75,13 +75,27 @@ def advance():
         back.select_set(True)
         with bpy.context.temp_override(**ctx, active_object=back, object=back):
             bpy.ops.object.mode_set(mode="TEXTURE_PAINT")
-        paint = bpy.context.scene.tool_settings.image_paint
+        tool_settings = bpy.context.scene.tool_settings
+        paint = tool_settings.image_paint
         paint.mode = "IMAGE"
         paint.canvas = back.hirad.emit_mask
+        if paint.brush is None:
+            # Blender 4.3+: brushes are assets, and Debian's package ships none: a brush of
+            # this file, marked as an asset and activated as one.
+            made = bpy.data.brushes.new("HiRad test", mode="TEXTURE_PAINT")
+            made.asset_mark()
+            with bpy.context.temp_override(**ctx, active_object=back, object=back):
+                bpy.ops.brush.asset_activate(asset_library_type="LOCAL",
+                                             relative_asset_identifier="Brush/HiRad test")
         brush = paint.brush
+        report["brush"] = brush is not None
         brush.color = (1.0, 1.0, 1.0)
         brush.strength = 1.0
         brush.use_pressure_strength = False
+        unified = getattr(tool_settings, "unified_paint_settings", None)
+        if unified is not None:  # a unified color or strength overrides the brush's
+            unified.color = (1.0, 1.0, 1.0)
+            unified.strength = 1.0
         state["before"] = back_wall_pixels()
         mask = back.hirad.emit_mask
         mask_before = np.array(mask.pixels[:], np.float32)
