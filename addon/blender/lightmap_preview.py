@@ -285,7 +285,7 @@ def build(context, result, density: float, options: lightmaps.LightmapOptions) -
                            options.gather, warnings)
 
 
-# The session's preview (one solution at a time), and the last live refresh's latency.
+# The session's preview (one solution at a time).
 _CURRENT: Dict[str, Optional[LightmapPreview]] = {"preview": None}
 
 
