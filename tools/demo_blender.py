@@ -11,7 +11,10 @@ method against NAIVE: the relative L2 of radiosity_at over area-weighted points 
 face ("all") and on the faces without a light ("others"), the metrics of bench_dynamic, and
 of the reflected radiance B - E on those faces ("reflect.": without the lamp's emission,
 which "others" includes and which dominates its norm), and the same with both sides
-final-gathered at the points ("gathered": radiosity_at(..., gather=True)).
+final-gathered at the points ("gathered": radiosity_at(..., gather=True)); and, for each method,
+the error of its final-gathered reflected light against the stored converged Cycles reference
+of this state (tests/data/validation/cornell_painted.npz, docs/validation.md: the relative L2
+of B - E at its probe points outside the 3 cm band around the lights' edges; "Cycles").
 
 Pictures in --out (Cycles, CPU):
 - cornell_<method>.png: the baked lightmaps rendered by Cycles (each surface emits its
@@ -35,6 +38,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
 import cycles_reference  # noqa: E402  (tools/, this folder)
+import make_validation  # noqa: E402  (tools/: the stored Cycles references)
 
 METHODS = ("NAIVE", "AR", "FE")
 EXPOSURE = 1.0  # stops, for the pictures
@@ -55,13 +59,15 @@ def has_operator(idname):
 
 
 def reopen(path, resolution):
-    """Opens the sample afresh, pictures of resolution^2 pixels; scene.hirad with painted
-    lights off at solve time (update_lights applies them)."""
+    """Opens the sample afresh, pictures of resolution^2 pixels, its HiRad preview off;
+    scene.hirad with painted lights off at solve time (update_lights applies them)."""
     bpy.ops.wm.open_mainfile(filepath=path)
     scene = bpy.context.scene
     scene.render.resolution_x = scene.render.resolution_y = resolution
     scene.render.resolution_percentage = 100
     props = scene.hirad
+    if props.preview_active:  # the samples open with it: Cycles must see the user's materials
+        bpy.ops.hirad.preview()
     if hasattr(props, "paint_on_solve"):
         props.paint_on_solve = False
     return props
@@ -180,6 +186,26 @@ def relative_l2(values, reference, weight):
     return cycles_reference.relative_l2(values, reference, weight)
 
 
+def versus_cycles(result, state_name="cornell_painted"):
+    """The relative L2 (as text) of result's final-gathered reflected light B - E against the
+    stored Cycles reference of the state, outside its edge band; '-' when the reference does
+    not match this scene (make_validation.StaleReference: run tools/make-validation.sh)."""
+    from hirad.core import validation
+
+    state = make_validation.STATES[state_name]
+    lights = make_validation.desired_lights(state, result)
+    try:
+        ref = make_validation.load_reference(state_name, result, lights)
+    except (make_validation.StaleReference, OSError) as error:
+        print(f"demo: no Cycles figure: {error}")
+        return "-"
+    values = make_validation.hirad_reflected(result, lights, ref["face_id"], ref["points"],
+                                             gather=True)
+    compared = validation.compare(values, ref["reference"].astype(np.float64), ref["weight"],
+                                  ref["face_id"], ref["band"])
+    return f"{compared.rel_l2:.2%}"
+
+
 def run(args):
     enable_addon()
     from hirad.blender.session import SESSION
@@ -236,7 +262,7 @@ def run(args):
           f"{len(face_id)} points")
     header = (f"{'step':<11} {'seconds':>9} {'solver s':>9} {'elements':>9} {'links':>9} "
               f"{'+elements':>9} {'+links':>9} {'L2 all':>8} {'others':>8} {'reflect.':>8} "
-              f"{'gathered':>8} {'speed-up':>8}")
+              f"{'gathered':>8} {'Cycles':>8} {'speed-up':>8}")
     print(header)
     print("-" * len(header))
     base_elements, base_links = rows[0][3], rows[0][4]
@@ -252,16 +278,18 @@ def run(args):
         error_reflected = relative_l2(values - emission, reference - emission, others)
         gathered = result.solver.radiosity_at(face_id, points, gather=True)
         error_gathered = relative_l2(gathered - emission, reference_gathered - emission, others)
+        cycles_error = versus_cycles(result)
         print(f"{step:<11} {seconds:>9.3f} {solver_seconds:>9.3f} {elements:>9,d} "
               f"{links:>9,d} {elements - base_elements:>+9,d} {links - base_links:>+9,d} "
               f"{error_all:>8.3%} {error_others:>8.3%} {error_reflected:>8.3%} "
-              f"{error_gathered:>8.3%} {naive_seconds / seconds:>7.1f}x")
+              f"{error_gathered:>8.3%} {cycles_error:>8} {naive_seconds / seconds:>7.1f}x")
     print("seconds: hirad.update_lights, wall clock; solver s: the solver's own time (AR, FE: "
           "stats()['last_update_seconds']; naive and base: the solve's); errors: relative L2 "
           "against naive of radiosity_at's reconstruction (gather=False) on all faces (L2 "
           "all), on the faces without a "
           "painted light (others), and of the reflected part B - E there (reflect.; gathered: "
-          "both final-gathered at the points); "
+          "both final-gathered at the points); Cycles: the final-gathered B - E against the "
+          "stored Cycles reference (docs/validation.md); "
           "speed-up: naive's seconds / the row's")
     print()
 
@@ -303,7 +331,10 @@ def main():
     parser.add_argument("--baked-samples", type=int, default=16,
                         help="Cycles samples of the pictures of the baked result")
     parser.add_argument("--resolution", type=int, default=256, help="picture size (pixels)")
-    parser.add_argument("--lightmap-resolution", type=int, default=256)
+    # 128 texels a side: the final gather at 256 took 50 s an incremental method (200 s
+    # naive, whose solution cuts the walls along the painted lights) on this 2-core machine.
+    parser.add_argument("--lightmap-resolution", type=int, default=128,
+                        help="texels per side of each object's lightmap")
     run(parser.parse_args(argv))
 
 

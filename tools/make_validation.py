@@ -74,12 +74,15 @@ def enable_addon():
 
 
 def open_state(state):
-    """Opens the state's sample at its frame, painted lights off at solve time (they are
-    applied by solve_state's update, or not at all for a base state). scene.hirad."""
+    """Opens the state's sample at its frame, its HiRad preview off (the user's materials back
+    on its slots), painted lights off at solve time (they are applied by solve_state's update,
+    or not at all for a base state). scene.hirad."""
     bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLES_DIR, state.blend))
     scene = bpy.context.scene
     scene.frame_set(state.frame)
     props = scene.hirad
+    if props.preview_active:  # the samples open with it: Cycles must see the user's materials
+        bpy.ops.hirad.preview()
     props.paint_on_solve = False
     return props
 
