@@ -347,6 +347,7 @@ py::dict statsDict(const hirad::SolverStats& s) {
     d["elements_added"] = s.elementsAdded;
     d["links_added"] = s.linksAdded;
     d["element_bytes"] = s.elementBytes;
+    d["visibility_cache_bytes"] = s.visibilityCacheBytes;
     d["link_bytes"] = s.linkBytes;
     d["bytes_per_element"] = s.elements > 0 ? double(s.elementBytes) / double(s.elements) : 0.0;
     d["bytes_per_link"] = s.links > 0 ? double(s.linkBytes) / double(s.links) : 0.0;
@@ -971,6 +972,12 @@ previous solution.)doc")
              "On by default: a light update re-evaluates the leaf transport correction for its "
              "own faces only (unclustered scenes). Off re-evaluates it for every face changed "
              "since the last solve: the reference the default is tested against.")
+        .def("set_bounce_correction", switchSetter(&hirad::Solver::setBounceCorrection),
+             py::arg("on"),
+             "On by default: after an AR update (unclustered scenes) the change of the "
+             "reflected light is corrected at leaf resolution and swept again, so the new "
+             "light's bounces keep their energy. Off is faster and loses some of it. FE "
+             "updates run it only after an AR update did.")
         .def("radiosity_at", &radiosityAt, py::arg("face_ids"), py::arg("points"),
              py::arg("gather") = true,
              R"doc(Outgoing radiance (emission included) at world points on given faces.

@@ -285,6 +285,11 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         for (int f : faces) s.emissionChangedFaces[f] = kChangedFine;
     }
     correctTransportForEmission(s, arena, correction);
+    // The bounced light's correction is of the update's radiosities: none
+    // until they converged. An FE update after an AR one that made it makes
+    // it again (as the emission's correction keeps AR's fine reach).
+    const bool correctBounces = !s.reflectedAdd.empty() || !coarseCorrection;
+    s.reflectedAdd.clear();
     // The pattern oneTBB documents for work beside the calling thread: the
     // group's task goes to the arena, whose other thread takes it (or this
     // one, at the wait). The group must be waited for, whatever happens.
@@ -295,6 +300,21 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     };
     try {
         s.stats.lastChange = converge();
+        // AR (and FE after it): once, on the converged radiosities (a second pass moves the
+        // paper's quad's reflected light on the leaves by 0.3% more). Not
+        // in a clustered solve: there every leaf's chain reaches the
+        // clusters, and the pass over them all cost the update 20 times its
+        // time (bench_scale, room 100k: FE 0.49 -> 9.3 s). Not FE: where a
+        // light update's bounced light is all the scene has (window_room's
+        // sun and sky), FE with the pass gained light, 1.4% of the reflected
+        // power (0.58% -> 1.21% from naive), and it costs FE's update most
+        // of its time; cornell_painted FE goes 3.04% -> 2.08% from Cycles
+        // with it.
+        if (correctBounces && s.bounceCorrection && !s.baseReflected.empty() &&
+            s.clusters.empty()) {
+            correctTransportForReflection(s, arena);
+            s.stats.lastChange = converge();
+        }
     } catch (...) {
         join();
         throw;
@@ -329,6 +349,15 @@ std::vector<int> foldJournal(SolverState& s, ArJournal& j, const std::vector<Lig
     }
     s.elements.resize(before);
     s.links.resize(before);
+    // The folded ids come back for new elements: their visibilities go.
+    for (auto& cache : s.patchVisibility) {
+        if (cache.size() > static_cast<size_t>(before)) cache.resize(before);
+        for (auto& known : cache) {
+            known.erase(std::remove_if(known.begin(), known.end(),
+                                       [&](const auto& kv) { return kv.first >= before; }),
+                        known.end());
+        }
+    }
     std::sort(faces.begin(), faces.end());
     faces.erase(std::unique(faces.begin(), faces.end()), faces.end());
     setFacesEmission(s, faces, lights);

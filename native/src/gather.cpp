@@ -25,21 +25,24 @@ struct SweepChange {
 };
 
 // Returns the element's new radiosity; records in `seen` the leaves below it.
-// add: SolverState::transportAdd; gathered(e): the irradiance element e
+// add, reflectedAdd: SolverState::transportAdd and reflectedAdd (either may
+// be empty or shorter than elements); gathered(e): the irradiance element e
 // gathers over its own links this sweep; published(e, b): e's new radiosity
 // b, once its subtree is done.
 template <class Gathered, class Published>
 Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& add,
-             const Gathered& gathered, const Published& published, int e, const Rgb& above,
-             SweepChange& seen) {
+             const std::vector<Eigen::Array3f>& reflectedAdd, const Gathered& gathered,
+             const Published& published, int e, const Rgb& above, SweepChange& seen) {
     Element& el = elements[e];
     const Rgb h = above + gathered(e);
     Rgb b;
     if (el.leaf()) {
         el.irradiance = el.transportScale.cast<double>() * h;
-        if (e < static_cast<int>(add.size())) {
-            el.irradiance = (el.irradiance + add[e].cast<double>()).max(0.0);
-        }
+        const bool added = e < static_cast<int>(add.size()),
+                   reflected = e < static_cast<int>(reflectedAdd.size());
+        if (added) el.irradiance += add[e].cast<double>();
+        if (reflected) el.irradiance += reflectedAdd[e].cast<double>();
+        if (added || reflected) el.irradiance = el.irradiance.max(0.0);
         b = el.emission.cast<double>() + el.reflectance.cast<double>() * el.irradiance;
         seen.change = std::max(seen.change, (b - el.radiosity).abs().maxCoeff());
         seen.radiosity = std::max(seen.radiosity, b.maxCoeff());
@@ -48,7 +51,7 @@ Rgb pushPull(std::vector<Element>& elements, const std::vector<Eigen::Array3f>& 
         Rgb emission = Rgb::Zero();
         const int first = el.firstChild;
         for (int c = first; c < first + 4; ++c) {
-            const Rgb bc = pushPull(elements, add, gathered, published, c, h, seen);
+            const Rgb bc = pushPull(elements, add, reflectedAdd, gathered, published, c, h, seen);
             const double w = elements[c].area / el.area;
             b += w * bc;
             emission += w * elements[c].emission.cast<double>();
@@ -202,10 +205,11 @@ double gatherSweep(SolverState& st, tbb::task_arena& arena, bool gaussSeidel) {
             tbb::blocked_range<int>(0, st.numRoots, 16), [&](const tbb::blocked_range<int>& range) {
                 for (int root = range.begin(); root < range.end(); ++root) {
                     const Rgb h = nc > 0 ? above[st.rootCluster[root]] : Rgb::Zero();
-                    const Rgb br = inOrder ? pushPull(st.elements, st.transportAdd, gatheredNow,
-                                                      publishNow, root, h, change[root])
-                                           : pushPull(st.elements, st.transportAdd, gatheredBefore,
-                                                      publishLater, root, h, change[root]);
+                    const Rgb br =
+                        inOrder ? pushPull(st.elements, st.transportAdd, st.reflectedAdd,
+                                           gatheredNow, publishNow, root, h, change[root])
+                                : pushPull(st.elements, st.transportAdd, st.reflectedAdd,
+                                           gatheredBefore, publishLater, root, h, change[root]);
                     if (nc > 0) {
                         rootPower[st.rootPosition[root] + 1] = st.elements[root].area * br;
                     }

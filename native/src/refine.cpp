@@ -1027,6 +1027,9 @@ constexpr int kMinLeafVisibilityRays = 4;
 // 100k faces took 0.45 s with 1 (room; Cornell 0.43 s; 0.44 / 0.41 s
 // without), 0.63-0.74 s with 2 (a busier machine).
 constexpr int kUpdateLeafVisibilityRays = 1;
+// Shadow rays per partly blocked link from a source with children, at a leaf,
+// in a light update's corrections (correctTransport).
+constexpr int kPatchLinkRays = 8;
 
 // Whether the light link l brings is off by the correlation of its
 // visibility with its source's radiosity: a partly blocked link from an
@@ -1229,9 +1232,16 @@ void normalizeTransport(SolverState& st, tbb::task_arena& arena) {
     });
     // The emission the incremental correction starts from.
     st.baseEmission.resize(n);
-    for (int e = 0; e < n; ++e) st.baseEmission[e] = st.elements[e].emission;
+    st.baseReflected.resize(n);
+    for (int e = 0; e < n; ++e) {
+        const Element& el = st.elements[e];
+        st.baseEmission[e] = el.emission;
+        st.baseReflected[e] = (el.radiosity - el.emission.cast<double>()).cast<float>();
+    }
     st.emissionChangedFaces.assign(st.scene.numFaces(), 0);
     st.transportAdd.clear();
+    st.reflectedAdd.clear();
+    st.patchVisibility[1].clear();  // drawn by the base's reflected radiosity
 }
 
 LightSampling radiositySampling(const SolverState& st) {
@@ -1276,18 +1286,27 @@ double pointLinkWeighted(const SolverState& st, const Element& at, const Link& l
     return exactFromValues(st, at, l, f, [&](int e) { return Rgb(Rgb::Constant(value(e))); })(0);
 }
 
-void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
-                                 const TransportUpdate* update) {
+namespace {
+
+// correctTransportForEmission (reflected false) and
+// correctTransportForReflection (true): one evaluation, of the change of
+// emission since the normalization or of the reflected radiosity's.
+void correctTransport(SolverState& st, tbb::task_arena& arena, const TransportUpdate* update,
+                      bool reflected) {
     // Each source at its face's reach: fine once an AR update changed the
     // face (until it is back at its base emission), so that an FE update
     // after AR ones leaves their lights as AR corrected them (a coarse pass
     // moved them by 0.4%).
     auto reachOf = [&](const Element& source) -> const CorrectionReach& {
+        if (reflected) return kFineCorrection;
         return st.emissionChangedFaces[source.face] == kChangedFine ? kFineCorrection
                                                                     : kCoarseCorrection;
     };
     const int known = static_cast<int>(st.baseEmission.size());
     if (known == 0) return;  // never normalized
+    if (reflected && update) {
+        throw std::logic_error("correctTransportForReflection: evaluated whole only");
+    }
     // An update's part (TransportUpdate) splits the light by source face;
     // a cluster's mixes faces.
     if (update && !st.clusters.empty()) {
@@ -1325,7 +1344,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
     std::vector<int> atBaseFaces;
     bool anyChanged = false;
     std::vector<int> stack;
-    for (int f = 0; adding && f < st.scene.numFaces(); ++f) {
+    for (int f = 0; adding && !reflected && f < st.scene.numFaces(); ++f) {
         if (!st.emissionChangedFaces[f]) continue;
         bool changed = !inUpdate(f);
         if (!changed) {
@@ -1348,6 +1367,9 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
     auto finish = [&] {
         for (int f : atBaseFaces) st.emissionChangedFaces[f] = 0;
     };
+    // The reflected radiosity changes wherever the light bounces: every face.
+    std::vector<Eigen::Array3f>& out = reflected ? st.reflectedAdd : st.transportAdd;
+    if (reflected) anyChanged = true;
     if (adding && !anyChanged) {
         st.transportAdd.clear();  // exactly the normalized solution's transport
         finish();
@@ -1369,8 +1391,13 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
         const Element& el = st.elements[e];
         updateFace[e] = classifying;
         if (el.leaf()) {
-            delta[e] =
-                (el.emission - (from ? (*from)[e] : st.baseEmission[atBase(e)])).cast<double>();
+            if (reflected) {
+                delta[e] = el.radiosity - el.emission.cast<double>() -
+                           st.baseReflected[atBase(e)].cast<double>();
+            } else {
+                delta[e] =
+                    (el.emission - (from ? (*from)[e] : st.baseEmission[atBase(e)])).cast<double>();
+            }
             kind[e] = (delta[e] != 0).any() ? kUniformChange : kNoChange;
             return;
         }
@@ -1389,7 +1416,9 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
     delta.assign(n, Rgb::Zero());
     for (int f = 0; f < st.scene.numFaces(); ++f) {
         // The faces the pass reads: the update's, unless a leaf is whole.
-        if (!st.emissionChangedFaces[f] || (!anyWhole && !inUpdate(f))) continue;
+        if (!reflected && (!st.emissionChangedFaces[f] || (!anyWhole && !inUpdate(f)))) {
+            continue;
+        }
         classifying = inUpdate(f) ? 1 : 0;
         for (int r = st.faceFirstRoot[f]; r < st.faceFirstRoot[f] + st.faceNumRoots[f]; ++r) {
             classify(classify, r);
@@ -1444,15 +1473,15 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
     // The leaves' entries: all anew (whole), or the old ones, the new
     // elements' zero.
     if (!partial) {
-        st.transportAdd.assign(n, Eigen::Array3f::Zero());
+        out.assign(n, Eigen::Array3f::Zero());
     } else if (adding) {
-        st.transportAdd.resize(n, Eigen::Array3f::Zero());
+        out.resize(n, Eigen::Array3f::Zero());
         for (int e = 0; e < n; ++e) {
-            if (wholeLeaf(e)) st.transportAdd[e] = Eigen::Array3f::Zero();
+            if (wholeLeaf(e)) out[e] = Eigen::Array3f::Zero();
         }
     }
     if (!anyActive.load()) {
-        if (!partial) st.transportAdd.clear();
+        if (!partial) out.clear();
         finish();
         return;
     }
@@ -1464,10 +1493,39 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
     // rays, 2.38% without; at 100k FE 0.56 s with them, 0.32 s without).
     const int leafRays = kUpdateLeafVisibilityRays * st.settings.visibilityRays;
     const bool leafVisibility =
-        !st.clusters.empty() && leafRays > 0 &&
+        !st.clusters.empty() && leafRays > 0 && !reflected &&
         std::find(st.emissionChangedFaces.begin(), st.emissionChangedFaces.end(), kChangedFine) !=
             st.emissionChangedFaces.end();
     const LightSampling sampling = leafVisibility ? lightSampling(st, change) : LightSampling{};
+    // A partly blocked link from a source with children: its visibility is
+    // a mean over the whole source, where the change may lie in one part of
+    // it (a lamp painted on a wall, lighting the floor past a block). The
+    // leaf's own rays, drawn by the change's light, say how much of that
+    // part it sees, as the solve's correction does for the radiosity. The
+    // paper's quad on the Cornell box: its reflected light on the leaves
+    // 0.976 of naive's by AR, 0.955 by FE, with the link's visibility;
+    // 0.990 and 0.978 with these rays (both passes), 0.996 and 0.984 with 8
+    // times as many. bench_prepared against naive: AR 2.05% -> 1.55%, FE
+    // 3.57% -> 2.51%.
+    // The rays are drawn by values that move only when lights do: the
+    // sources' emission, or their reflected radiosity at the normalization.
+    // Not by the change: a source's rays do not depend on how the change is
+    // split into updates, so an update's - pass takes back exactly what an
+    // earlier + pass added; nor by the radiosity: a change of 1e-6 would move
+    // rays, and two equal solutions reached two ways would differ by their
+    // noise.
+    const int patchRays = st.settings.visibilityRays > 0 ? kPatchLinkRays : 0;
+    auto& visibilityCache = st.patchVisibility[reflected ? 1 : 0];
+    if (patchRays > 0 && visibilityCache.size() < static_cast<size_t>(n)) {
+        visibilityCache.resize(n);
+    }
+    LightSampling patchSampling;
+    if (patchRays > 0 && reflected) {
+        patchSampling = lightSampling(
+            st, [&](int e) { return Rgb(st.baseReflected[atBase(e)].cast<double>()); });
+    } else if (patchRays > 0) {
+        patchSampling = lightSampling(st, [&](int) { return Rgb(Rgb::Ones()); });
+    }
     // For a varying change, its parts as exactFrom weighs them (descendants
     // down to kCorrectionSourceDepth levels, or leaves) side by side, and
     // their area moments:
@@ -1540,10 +1598,10 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
     arena.execute([&] {
         tbb::parallel_for(tbb::blocked_range<int>(0, n, 64), [&](const tbb::blocked_range<int>& r) {
             RayCounter rays;
-            std::vector<PartialLink> partial;
+            std::vector<PartialLink> partial, partialPatch;
             for (int li = r.begin(); li < r.end(); ++li) {
                 Element& leaf = st.elements[li];
-                if (!leaf.leaf() || li >= static_cast<int>(st.transportAdd.size())) continue;
+                if (!leaf.leaf() || li >= static_cast<int>(out.size())) continue;
                 // A whole leaf takes every changed source, the others the
                 // update's.
                 const bool whole = wholeLeaf(li);
@@ -1563,7 +1621,7 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
                 };
                 // As exactFrom, on the change. A uniform change (no moments)
                 // or a smooth kernel: the mean.
-                auto exactOf = [&](const Link& l, bool own, const auto& leafF) -> Rgb {
+                auto exactOfLink = [&](const Link& l, bool own, const auto& leafF) -> Rgb {
                     const int src = l.source;
                     if (momentOf[src] < 0 || l.sourceVariation < kSmoothKernelVariation) {
                         return leafF() * change(src);
@@ -1618,6 +1676,15 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
                     const double f = leafF();
                     return wsum > 0 ? Rgb(f / wsum * t) : Rgb(f * change(src));
                 };
+                partialPatch.clear();
+                auto exactOf = [&](const Link& l, bool own, const auto& leafF) -> Rgb {
+                    const Rgb light = exactOfLink(l, own, leafF);
+                    if (patchRays > 0 && radiosityCorrelated(st, l)) {
+                        partialPatch.push_back({&l, light, 0.0});
+                        return Rgb::Zero();  // added with its visibility below
+                    }
+                    return light;
+                };
                 // Cluster links from clusters holding a change, at the leaf
                 // (as normalizeTransport evaluates them).
                 const double budget = kUpdateClusterPartError * leaf.irradiance.maxCoeff();
@@ -1637,14 +1704,32 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
                                hierarchical, exact);
                 partialVisibility(st, leaf, li, partial, sampling, leafRays, rays);
                 for (const PartialLink& p : partial) exact += p.visibility * p.light;
+                // Each link its own rays: shared among the leaf's links by
+                // their light, a link's count would depend on which others
+                // the pass reads. What they find depends on the geometry
+                // and the sampling alone: kept for the next update.
+                for (PartialLink& p : partialPatch) {
+                    auto& known = visibilityCache[li];
+                    auto hit = std::find_if(known.begin(), known.end(), [&](const auto& kv) {
+                        return kv.first == p.link->source;
+                    });
+                    if (hit == known.end()) {
+                        std::vector<PartialLink> one{p};
+                        partialVisibility(st, leaf, li, one, patchSampling, kPatchLinkRays, rays,
+                                          true);
+                        known.emplace_back(p.link->source, float(one[0].visibility));
+                        hit = known.end() - 1;
+                    }
+                    exact += double(hit->second) * p.light;
+                }
                 Eigen::Array3f add = Eigen::Array3f::Zero();
                 for (int c = 0; c < 3; ++c) {
                     add[c] = float(exact[c] - leaf.transportScale[c] * hierarchical[c]);
                 }
                 if (whole) {
-                    st.transportAdd[li] = add;
+                    out[li] = add;
                 } else {
-                    st.transportAdd[li] += float(update->sign) * add;
+                    out[li] += float(update->sign) * add;
                 }
             }
             st.rays += rays.count;
@@ -1652,6 +1737,17 @@ void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
         });
     });
     finish();
+}
+
+}  // namespace
+
+void correctTransportForEmission(SolverState& st, tbb::task_arena& arena,
+                                 const TransportUpdate* update) {
+    correctTransport(st, arena, update, false);
+}
+
+void correctTransportForReflection(SolverState& st, tbb::task_arena& arena) {
+    correctTransport(st, arena, nullptr, true);
 }
 
 }  // namespace hirad

@@ -76,18 +76,31 @@ void countStats(const SolverState& st, SolverStats& s) {
     }
     s.clusters = static_cast<std::int64_t>(st.clusters.size());
     s.rays = st.rays.load();
-    s.elementBytes = static_cast<std::int64_t>(
-        st.elements.capacity() * sizeof(Element) + st.links.capacity() * sizeof(std::vector<Link>) +
-        st.clusters.capacity() * sizeof(Cluster) +
-        st.clusterLinks.capacity() * sizeof(std::vector<Link>) +
-        (st.clusterChildren.capacity() + st.clusterRoots.capacity() + st.rootCluster.capacity() +
-         st.rootPosition.capacity()) *
-            sizeof(int) +
-        st.clusterRootArea.capacity() * sizeof(double) +
-        st.clusterRootShapes.capacity() * sizeof(SolverState::RootShape) +
-        st.gatherStart.capacity() * sizeof(std::int64_t) +
-        (st.baseEmission.capacity() + st.transportAdd.capacity()) * sizeof(Eigen::Array3f) +
-        st.clusterMaxRadiosity.capacity() * sizeof(double) + st.emissionChangedFaces.capacity());
+    s.visibilityCacheBytes = 0;
+    for (const auto& cache : st.patchVisibility) {
+        s.visibilityCacheBytes += static_cast<std::int64_t>(cache.capacity() * sizeof(cache[0]));
+        for (const auto& known : cache) {
+            s.visibilityCacheBytes +=
+                static_cast<std::int64_t>(known.capacity() * sizeof(known[0]));
+        }
+    }
+    s.elementBytes =
+        s.visibilityCacheBytes +
+        static_cast<std::int64_t>(st.elements.capacity() * sizeof(Element) +
+                                  st.links.capacity() * sizeof(std::vector<Link>) +
+                                  st.clusters.capacity() * sizeof(Cluster) +
+                                  st.clusterLinks.capacity() * sizeof(std::vector<Link>) +
+                                  (st.clusterChildren.capacity() + st.clusterRoots.capacity() +
+                                   st.rootCluster.capacity() + st.rootPosition.capacity()) *
+                                      sizeof(int) +
+                                  st.clusterRootArea.capacity() * sizeof(double) +
+                                  st.clusterRootShapes.capacity() * sizeof(SolverState::RootShape) +
+                                  st.gatherStart.capacity() * sizeof(std::int64_t) +
+                                  (st.baseEmission.capacity() + st.transportAdd.capacity() +
+                                   st.baseReflected.capacity() + st.reflectedAdd.capacity()) *
+                                      sizeof(Eigen::Array3f) +
+                                  st.clusterMaxRadiosity.capacity() * sizeof(double) +
+                                  st.emissionChangedFaces.capacity());
     // A link is kept twice: as a Link on its receiver (for refinement and
     // updates) and as a GatherLink (what sweeps read).
     s.linkBytes =
@@ -376,6 +389,7 @@ void facePlane(const Scene& scene, int f, Vec3& point, Vec3& normal, double& siz
 void Solver::setRefineReceivers(bool on) { impl_->refineReceivers = on; }
 
 void Solver::setCorrectionByParts(bool on) { impl_->correctionByParts = on; }
+void Solver::setBounceCorrection(bool on) { impl_->bounceCorrection = on; }
 
 void Solver::setFoldOnRemove(bool on) {
     impl_->foldOnRemove = on;
@@ -510,6 +524,7 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
         auto reconMesh = [&] {
             if (meshChanged() && !rebuildRecon()) recon.updateMesh(arena);
         };
+        st.bounceCorrection = impl_->bounceCorrection;
         incrementalSolve(st, arena, faces, ar, impl_->refineReceivers, impl_->lights,
                          method == UpdateMethod::kFE,
                          ar || folded ? std::function<void()>(reconMesh) : nullptr,

@@ -195,6 +195,17 @@ struct SolverState {
     // since, and per element the additive correction for that change
     // (correctTransportForEmission; empty: none).
     std::vector<Eigen::Array3f> baseEmission, transportAdd;
+    // The reflected radiosity B - E normalizeTransport() saw, and per element
+    // the additive correction for its change since, of the last light update
+    // (correctTransportForReflection; empty: none).
+    std::vector<Eigen::Array3f> baseReflected, reflectedAdd;
+    // Per leaf, the visibility the update corrections' own rays found of its
+    // partly blocked links' sources (source id, visibility): [0] by the
+    // sources' area, [1] by their reflected radiosity at the normalization
+    // (cleared by it). Geometry and that sampling alone decide them.
+    std::vector<std::vector<std::pair<int, float>>> patchVisibility[2];
+    // Whether light updates correct the bounced light (Solver::setBounceCorrection).
+    bool bounceCorrection = true;
     std::vector<std::uint8_t> emissionChangedFaces;  // 0, kChangedCoarse or kChangedFine
     // When set, refinement records the old link lists it replaces here.
     ArJournal* journal = nullptr;
@@ -392,6 +403,21 @@ struct TransportUpdate {
 // clears the flags of the faces found back at their base emission.
 void correctTransportForEmission(SolverState& s, tbb::task_arena& arena,
                                  const TransportUpdate* update = nullptr);
+
+// refine.cpp: the same for the bounced part of a light update, which the
+// correction above leaves at the base scale s: each leaf gets reflectedAdd
+// = X(dR) - s H(dR) for the change dR of the reflected radiosity B - E
+// since the normalization, over every link (the new light's bounces reach
+// every face). Linear in the change, so with transportAdd a leaf gathers
+// what a normalization at the current radiosities would give it. The scale
+// s was fitted to the base light's distribution over each source: where the
+// new light lies otherwise (a lamp on the back wall lighting the floor next
+// to it, not the floor's middle), s H(dR) loses the light the kernel's weight
+// on the bright parts brings (the paper's quad on the Cornell box: the
+// quad's reflected light 3.4% short by AR, 6.3% by FE, on the leaves).
+// At the fine reach. AR updates call it (see incrementalSolve). Call it on
+// converged radiosities, then sweep again.
+void correctTransportForReflection(SolverState& s, tbb::task_arena& arena);
 
 // gather.cpp: one sweep, gather along all links then push-pull (Hanrahan et
 // al. 1991, §3). Returns the largest radiosity change relative to the largest

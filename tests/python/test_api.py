@@ -18,7 +18,8 @@ STATS_KEYS = {"input_faces", "skipped_faces", "covered_faces", "covered_area", "
               "ray_cpu_seconds", "last_update_seconds", "last_update_method",
               "elements_added", "links_added", "clusters",
               "min_area", "last_change", "threads", "element_bytes", "link_bytes",
-              "bytes_per_element", "bytes_per_link", "peak_memory_bytes"}
+              "bytes_per_element", "bytes_per_link", "peak_memory_bytes",
+              "visibility_cache_bytes"}
 SCENES_DIR = os.path.join(os.path.dirname(__file__), os.pardir, os.pardir, "scenes")
 
 
@@ -69,21 +70,28 @@ def test_stats_memory(room):
     assert st["element_bytes"] == pytest.approx(st["bytes_per_element"] * st["elements"])
     assert st["peak_memory_bytes"] >= st["element_bytes"] + st["link_bytes"]
     # FE adds no element: the element storage grows only by the update's additive transport
-    # correction, three floats per element (state.h's transportAdd). Face 0 is the floor.
+    # correction, three floats per element (state.h's transportAdd), and by the visibilities
+    # its rays found for partly blocked links (kept for the next update, counted apart). Face
+    # 0 is the floor.
     s.add_light(0, np.array([[0.7, 0.0, 0.7], [0.7, 0.0, 0.9], [0.9, 0.0, 0.9]]),
                 [1.0, 1.0, 1.0], method="fe")
-    assert s.stats()["element_bytes"] == st["element_bytes"] + 12 * st["elements"]
+    after = s.stats()
+    assert after["element_bytes"] == (st["element_bytes"] + 12 * st["elements"]
+                                      + after["visibility_cache_bytes"])
     # A solve leaves the element array room for max(1024, n / 32) more elements: an AR
     # update that adds fewer does not copy it to grow (that doubled it, +280 bytes per
     # element with its list header). What grows is per-element bookkeeping (the
-    # correction above, the sweeps' list offsets): under 64 bytes per element.
+    # corrections above, the sweeps' list offsets): under 64 bytes per element, besides the
+    # kept visibilities (counted apart).
     ar = builders.solve(room, min_area=1e-3)
     before = ar.stats()
     ar.add_light(0, np.array([[0.7, 0.0, 0.7], [0.7, 0.0, 0.9], [0.9, 0.0, 0.9]]),
                  [1.0, 1.0, 1.0], method="ar")
     after = ar.stats()
     assert 0 < after["elements_added"] < 1024
-    assert after["element_bytes"] - before["element_bytes"] < 64 * before["elements"]
+    grown = (after["element_bytes"] - after["visibility_cache_bytes"]
+             - before["element_bytes"] + before["visibility_cache_bytes"])
+    assert grown < 64 * before["elements"]
     assert "solved=True" in repr(s) and "Scene(meshes=" in repr(room)
 
 

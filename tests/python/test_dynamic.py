@@ -566,3 +566,34 @@ def test_correction_by_parts_equals_whole(fold):
         assert face_diff < 2e-5, (k, face_diff)
     assert parts.lights() == []
     print("by parts vs whole: largest element difference", worst)
+
+
+def _reflected_power(s, scene):
+    """The leaves' reflected power, sum of (B - E) * area, per channel."""
+    el = s.elements()
+    leaf = el["leaf"]
+    return ((el["radiosity"] - el["emission"]) * el["area"][:, None])[leaf].sum(axis=0)
+
+
+def test_bounce_correction_keeps_the_new_lights_reflected_power():
+    # The quad on the Cornell box's back wall: the reflected light it adds (the leaves' power
+    # of B - E after the update less before it) by AR against naive's, a fresh solve
+    # with the quad. The base scale of each leaf's transport was fitted to the ceiling lamp's
+    # light over its sources; the bounced light's correction (on by default) evaluates the
+    # change of reflected radiosity at leaf resolution instead. Measured at these settings
+    # (bf_epsilon 3e-3): 0.977 of naive's, 0.944 without it (at the default settings 0.995
+    # against 0.981).
+    scene, face = cornell()
+    base = _reflected_power(solved(scene), scene).sum()
+    naive = _hirad.Solver(scene, **SETTINGS)
+    naive.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="naive")
+    want = _reflected_power(naive, scene).sum() - base
+    ratios = {}
+    for on in (True, False):
+        s = solved(scene)
+        s.set_bounce_correction(on)
+        s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="ar")
+        ratios[on] = (_reflected_power(s, scene).sum() - base) / want
+    print("AR added reflected power / naive's: corrected", ratios[True], "not", ratios[False])
+    assert abs(ratios[True] - 1) < 0.03
+    assert abs(ratios[True] - 1) < 0.7 * abs(ratios[False] - 1)

@@ -48,6 +48,8 @@ struct SolverStats {
     // and the peak resident set of the whole process (getrusage; inside
     // Blender that includes Blender).
     std::int64_t elementBytes = 0;
+    // Of them, the light updates' kept visibilities of partly blocked links.
+    std::int64_t visibilityCacheBytes = 0;
     std::int64_t linkBytes = 0;
     std::int64_t peakMemoryBytes = 0;
     std::string ToString() const;
@@ -280,6 +282,13 @@ class Solver {
     // splits, a fold of them) evaluates every face changed since the last
     // solve, as this does when off (the reference for tests). On by default.
     void setCorrectionByParts(bool on);
+    // The bounced light's correction after an AR light update (unclustered
+    // scenes): the leaf transport of the change of reflected radiosity at
+    // leaf resolution, then sweeps again (see correctTransportForReflection).
+    // On by default; off is faster and loses light where the new light lies
+    // unlike the base light over its surfaces. FE updates run it only after
+    // an AR one did (they keep its light, as they keep its fine reach).
+    void setBounceCorrection(bool on);
 
     const SolverStats& stats() const;
     const SolverSettings& settings() const;
