@@ -972,12 +972,30 @@ previous solution.)doc")
              "On by default: a light update re-evaluates the leaf transport correction for its "
              "own faces only (unclustered scenes). Off re-evaluates it for every face changed "
              "since the last solve: the reference the default is tested against.")
-        .def("set_bounce_correction", switchSetter(&hirad::Solver::setBounceCorrection),
-             py::arg("on"),
-             "On by default: after an AR update (unclustered scenes) the change of the "
-             "reflected light is corrected at leaf resolution and swept again, so the new "
-             "light's bounces keep their energy. Off is faster and loses some of it. FE "
-             "updates run it only after an AR update did.")
+        .def(
+            "set_bounce_correction",
+            [](PySolver& s, py::handle mode) {
+                BusyGuard guard(s);
+                using B = hirad::Solver::BounceCorrection;
+                B m;
+                if (py::isinstance<py::bool_>(mode)) {
+                    m = mode.cast<bool>() ? B::kOn : B::kOff;
+                } else if (py::isinstance<py::str>(mode) && mode.cast<std::string>() == "auto") {
+                    m = B::kAuto;
+                } else {
+                    throw py::value_error(
+                        "set_bounce_correction: mode must be True, False or "
+                        "'auto', got " +
+                        reprOf(mode));
+                }
+                s.solver->setBounceCorrection(m);
+            },
+            py::arg("mode"),
+            "The bounced light's correction after a light update (unclustered scenes): the "
+            "change of the reflected light evaluated at leaf resolution, then swept again, so "
+            "the new light's bounces keep their energy. 'auto' (the default): AR updates, and "
+            "FE ones after an AR one. True: FE updates too, at AR's reach (5 to 15 times FE's "
+            "update time, more accurate). False: none (faster, loses some light).")
         .def("radiosity_at", &radiosityAt, py::arg("face_ids"), py::arg("points"),
              py::arg("gather") = true,
              R"doc(Outgoing radiance (emission included) at world points on given faces.

@@ -281,14 +281,20 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     };
     // The leaf-resolution transport correction for the new emission, then
     // the sweeps.
-    if (!coarseCorrection && !s.emissionChangedFaces.empty()) {
+    // FE asked for the bounced light's correction takes AR's reach for the
+    // emission too: FE's coarse one is biased high where a light is near its
+    // receivers (window_room, the sun's patches: the pass on it gained 1.4% of
+    // the reflected power; at the fine reach 0.1%).
+    const bool bouncesOn = s.bounceCorrection == kBouncesOn;
+    if ((!coarseCorrection || bouncesOn) && !s.emissionChangedFaces.empty()) {
         for (int f : faces) s.emissionChangedFaces[f] = kChangedFine;
     }
     correctTransportForEmission(s, arena, correction);
     // The bounced light's correction is of the update's radiosities: none
     // until they converged. An FE update after an AR one that made it makes
     // it again (as the emission's correction keeps AR's fine reach).
-    const bool correctBounces = !s.reflectedAdd.empty() || !coarseCorrection;
+    const bool correctBounces = s.bounceCorrection != kBouncesOff &&
+                                (bouncesOn || !s.reflectedAdd.empty() || !coarseCorrection);
     s.reflectedAdd.clear();
     // The pattern oneTBB documents for work beside the calling thread: the
     // group's task goes to the arena, whose other thread takes it (or this
@@ -310,8 +316,7 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         // power (0.58% -> 1.21% from naive), and it costs FE's update most
         // of its time; cornell_painted FE goes 3.04% -> 2.08% from Cycles
         // with it.
-        if (correctBounces && s.bounceCorrection && !s.baseReflected.empty() &&
-            s.clusters.empty()) {
+        if (correctBounces && !s.baseReflected.empty() && s.clusters.empty()) {
             correctTransportForReflection(s, arena);
             s.stats.lastChange = converge();
         }

@@ -389,7 +389,7 @@ void facePlane(const Scene& scene, int f, Vec3& point, Vec3& normal, double& siz
 void Solver::setRefineReceivers(bool on) { impl_->refineReceivers = on; }
 
 void Solver::setCorrectionByParts(bool on) { impl_->correctionByParts = on; }
-void Solver::setBounceCorrection(bool on) { impl_->bounceCorrection = on; }
+void Solver::setBounceCorrection(BounceCorrection mode) { impl_->bounceCorrection = mode; }
 
 void Solver::setFoldOnRemove(bool on) {
     impl_->foldOnRemove = on;
@@ -524,7 +524,9 @@ void Solver::applyLightUpdate(const std::vector<int>& faces,
         auto reconMesh = [&] {
             if (meshChanged() && !rebuildRecon()) recon.updateMesh(arena);
         };
-        st.bounceCorrection = impl_->bounceCorrection;
+        st.bounceCorrection = impl_->bounceCorrection == BounceCorrection::kOn    ? kBouncesOn
+                              : impl_->bounceCorrection == BounceCorrection::kOff ? kBouncesOff
+                                                                                  : kBouncesAuto;
         incrementalSolve(st, arena, faces, ar, impl_->refineReceivers, impl_->lights,
                          method == UpdateMethod::kFE,
                          ar || folded ? std::function<void()>(reconMesh) : nullptr,

@@ -21,7 +21,7 @@ struct Solver::Impl {
     bool refineReceivers = false;
     bool foldOnRemove = true;
     bool correctionByParts = true;
-    bool bounceCorrection = true;
+    Solver::BounceCorrection bounceCorrection = Solver::BounceCorrection::kAuto;
     // AR adds that can still be folded, oldest first (see setFoldOnRemove).
     std::vector<ArJournal> journals;
     bool hasLight(int id) const {

@@ -116,6 +116,9 @@ struct ArJournal {
     bool changed() const { return !lists.empty(); }
 };
 
+// SolverState::bounceCorrection: Solver::BounceCorrection's kAuto, kOn, kOff.
+constexpr std::uint8_t kBouncesAuto = 0, kBouncesOn = 1, kBouncesOff = 2;
+
 // SolverState::emissionChangedFaces: a face's emission changed since the
 // last normalization, and at which reach the correction weighs it.
 constexpr std::uint8_t kChangedCoarse = 1, kChangedFine = 2;
@@ -204,8 +207,8 @@ struct SolverState {
     // sources' area, [1] by their reflected radiosity at the normalization
     // (cleared by it). Geometry and that sampling alone decide them.
     std::vector<std::vector<std::pair<int, float>>> patchVisibility[2];
-    // Whether light updates correct the bounced light (Solver::setBounceCorrection).
-    bool bounceCorrection = true;
+    // Which light updates correct the bounced light (Solver::setBounceCorrection).
+    std::uint8_t bounceCorrection = kBouncesAuto;
     std::vector<std::uint8_t> emissionChangedFaces;  // 0, kChangedCoarse or kChangedFine
     // When set, refinement records the old link lists it replaces here.
     ArJournal* journal = nullptr;

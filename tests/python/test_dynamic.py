@@ -597,3 +597,26 @@ def test_bounce_correction_keeps_the_new_lights_reflected_power():
     print("AR added reflected power / naive's: corrected", ratios[True], "not", ratios[False])
     assert abs(ratios[True] - 1) < 0.03
     assert abs(ratios[True] - 1) < 0.7 * abs(ratios[False] - 1)
+
+
+def test_fe_with_the_bounce_correction_keeps_the_new_lights_reflected_power():
+    # As above, by FE: 'auto' (the default) leaves FE without the pass, True gives it the pass
+    # and AR's reach for its emission's correction. Measured at these settings: FE's added
+    # reflected power 0.973 of naive's with True, 0.918 with 'auto' (and False: the same).
+    scene, face = cornell()
+    base = _reflected_power(solved(scene), scene).sum()
+    naive = _hirad.Solver(scene, **SETTINGS)
+    naive.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="naive")
+    want = _reflected_power(naive, scene).sum() - base
+    ratios = {}
+    for mode in (True, "auto", False):
+        s = solved(scene)
+        s.set_bounce_correction(mode)
+        s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="fe")
+        ratios[mode] = (_reflected_power(s, scene).sum() - base) / want
+    print("FE added reflected power / naive's:", ratios)
+    assert ratios["auto"] == ratios[False]
+    assert abs(ratios[True] - 1) < 0.04
+    assert abs(ratios[True] - 1) < 0.5 * abs(ratios["auto"] - 1)
+    with pytest.raises(ValueError, match="mode must be True, False or 'auto'"):
+        s.set_bounce_correction("on")

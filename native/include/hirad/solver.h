@@ -282,13 +282,15 @@ class Solver {
     // splits, a fold of them) evaluates every face changed since the last
     // solve, as this does when off (the reference for tests). On by default.
     void setCorrectionByParts(bool on);
-    // The bounced light's correction after an AR light update (unclustered
+    // The bounced light's correction after a light update (unclustered
     // scenes): the leaf transport of the change of reflected radiosity at
     // leaf resolution, then sweeps again (see correctTransportForReflection).
-    // On by default; off is faster and loses light where the new light lies
-    // unlike the base light over its surfaces. FE updates run it only after
-    // an AR one did (they keep its light, as they keep its fine reach).
-    void setBounceCorrection(bool on);
+    // kAuto (the default): AR updates, and FE ones after an AR one; kOn: FE
+    // updates too, with AR's fine reach for their emission's correction
+    // (5 to 15 times FE's update time, the validation states 1.3-1.9% from
+    // Cycles instead of 1.6-3.0%); kOff: none, FE at its coarse reach.
+    enum class BounceCorrection { kAuto, kOn, kOff };
+    void setBounceCorrection(BounceCorrection mode);
 
     const SolverStats& stats() const;
     const SolverSettings& settings() const;
