@@ -994,7 +994,8 @@ previous solution.)doc")
             "The bounced light's correction after a light update (unclustered scenes): the "
             "change of the reflected light evaluated at leaf resolution, then swept again, so "
             "the new light's bounces keep their energy. 'auto' (the default): AR updates, and "
-            "FE ones after an AR one. True: FE updates too, at AR's reach (5 to 15 times FE's "
+            "FE updates after an AR one. True: FE updates too, at AR's "
+            "reach (5 to 15 times FE's "
             "update time, more accurate). False: none (faster, loses some light).")
         .def("radiosity_at", &radiosityAt, py::arg("face_ids"), py::arg("points"),
              py::arg("gather") = true,

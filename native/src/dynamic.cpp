@@ -291,10 +291,11 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     }
     correctTransportForEmission(s, arena, correction);
     // The bounced light's correction is of the update's radiosities: none
-    // until they converged. An FE update after an AR one that made it makes
-    // it again (as the emission's correction keeps AR's fine reach).
+    // until they converged, then made anew (AR, FE asked for it, or FE after
+    // an AR update made one: kept as it was, it would stay when the light it
+    // corrects goes). Off: none.
     const bool correctBounces = s.bounceCorrection != kBouncesOff &&
-                                (bouncesOn || !s.reflectedAdd.empty() || !coarseCorrection);
+                                (bouncesOn || !coarseCorrection || !s.reflectedAdd.empty());
     s.reflectedAdd.clear();
     // The pattern oneTBB documents for work beside the calling thread: the
     // group's task goes to the arena, whose other thread takes it (or this
@@ -306,7 +307,7 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     };
     try {
         s.stats.lastChange = converge();
-        // AR (and FE after it): once, on the converged radiosities (a second pass moves the
+        // Once, on the converged radiosities (a second pass moves the
         // paper's quad's reflected light on the leaves by 0.3% more). Not
         // in a clustered solve: there every leaf's chain reaches the
         // clusters, and the pass over them all cost the update 20 times its

@@ -285,7 +285,9 @@ class Solver {
     // The bounced light's correction after a light update (unclustered
     // scenes): the leaf transport of the change of reflected radiosity at
     // leaf resolution, then sweeps again (see correctTransportForReflection).
-    // kAuto (the default): AR updates, and FE ones after an AR one; kOn: FE
+    // kAuto (the default): AR updates, and FE ones after an AR one (its
+    // correction kept as it was would stay when the light it corrects goes);
+    // kOn: FE
     // updates too, with AR's fine reach for their emission's correction
     // (5 to 15 times FE's update time, the validation states 1.3-1.9% from
     // Cycles instead of 1.6-3.0%); kOff: none, FE at its coarse reach.
