@@ -311,12 +311,11 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         // paper's quad's reflected light on the leaves by 0.3% more). Not
         // in a clustered solve: there every leaf's chain reaches the
         // clusters, and the pass over them all cost the update 20 times its
-        // time (bench_scale, room 100k: FE 0.49 -> 9.3 s). Not FE: where a
-        // light update's bounced light is all the scene has (window_room's
-        // sun and sky), FE with the pass gained light, 1.4% of the reflected
-        // power (0.58% -> 1.21% from naive), and it costs FE's update most
-        // of its time; cornell_painted FE goes 3.04% -> 2.08% from Cycles
-        // with it.
+        // time (bench_scale, room 100k: FE 0.49 -> 9.3 s). Not FE by
+        // default: at FE's coarse reach for the emission's correction it
+        // gained light where a light update's bounced light is all the scene
+        // has (window_room's sun and sky: 1.4% of the reflected power), and
+        // with AR's reach it costs FE's update 5 to 15 times its time.
         if (correctBounces && !s.baseReflected.empty() && s.clusters.empty()) {
             correctTransportForReflection(s, arena);
             s.stats.lastChange = converge();

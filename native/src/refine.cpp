@@ -1118,11 +1118,19 @@ constexpr double kMaxClosure = 1.25;
 // fine 2.07%, 2.65%, 2.13%, 2.01%; coarse 2.25%, 2.89%, 2.37%, 2.19%. An FE
 // add took about half the CPU time with the coarse reach (1 thread,
 // repeated: 3.2-4.1 ms against 6.4-8.9 ms on a busy machine). AR with the
-// coarse one: 1.80% and 1.99% at steps 1 and 2, too near its 2%.
+// coarse one: 1.80% and 1.99% at steps 1 and 2, too near its 2%. A source
+// is taken by its point kernel below sourceRatio (at the coarse reach
+// narrower than nearRatio): the point kernel overstates a source that faces
+// the leaf (a disc of radius half the distance, on axis: 0.25 for 0.20), and
+// at 0.5 FE's light updates gained light where a light is near its
+// receivers; at 0.3 the validation states' FE went 3.04 / 1.75 / 1.55% ->
+// 2.69 / 1.75 / 1.67% from Cycles (cornell_painted / office / window_room),
+// window_room's reflected power 1.0045 -> 0.9935 of Cycles', the Cornell
+// box's FE redo 10-20% longer (a loaded machine).
 struct CorrectionReach {
-    double nearRatio, momentHeight;
+    double nearRatio, momentHeight, sourceRatio;
 };
-constexpr CorrectionReach kFineCorrection{0.15, 3.0}, kCoarseCorrection{0.5, 1.5};
+constexpr CorrectionReach kFineCorrection{0.15, 3.0, 0.15}, kCoarseCorrection{0.5, 1.5, 0.3};
 // How many levels below a varying source the incremental correction weighs
 // its parts. On the paper's steps (bench_dynamic) 3 levels, as the full
 // correction, gave AR 1.74% and FE 2.02% against naive on step 1, 2 levels
@@ -1617,7 +1625,7 @@ void correctTransport(SolverState& st, tbb::task_arena& arena, const TransportUp
                 auto leafFactor = [&](const Element& at, const Element& src) {
                     const CorrectionReach& reach = reachOf(src);
                     return leafFormFactor(at, leafRadius, src, std::sqrt(src.area / M_PI),
-                                          reach.nearRatio, reach.nearRatio);
+                                          reach.nearRatio, reach.sourceRatio);
                 };
                 // As exactFrom, on the change. A uniform change (no moments)
                 // or a smooth kernel: the mean.

@@ -38,19 +38,19 @@ BOUNDS = {
     ("cornell", "BASE"): (0.020, 0.080, 0.026),  # 1.50%, 6.92%, 0.9843
     ("cornell_painted", "NAIVE"): (0.021, 0.077, 0.024),  # 1.58%, 6.67%, 1.0134
     ("cornell_painted", "AR"): (0.023, 0.093, 0.020),  # 1.80%, 8.30%, 0.9900
-    ("cornell_painted", "FE"): (0.036, 0.121, 0.041),  # 3.04%, 11.01%, 0.9693
+    ("cornell_painted", "FE"): (0.032, 0.111, 0.033),  # 2.69%, 10.06%, 1.0221
     ("office", "NAIVE"): (0.019, 0.041, 0.016),  # 1.36%, 3.02%, 0.9945
     ("office", "AR"): (0.019, 0.037, 0.014),  # 1.31%, 2.69%, 0.9966
     ("office", "FE"): (0.023, 0.057, 0.024),  # 1.75%, 4.67%, 0.9861
     ("window_room", "NAIVE"): (0.020, 0.046, 0.022),  # 1.46%, 3.54%, 1.0115
     ("window_room", "AR"): (0.020, 0.054, 0.024),  # 1.45%, 4.35%, 1.0140
-    ("window_room", "FE"): (0.021, 0.059, 0.026),  # 1.55%, 4.83%, 1.0152
+    ("window_room", "FE"): (0.022, 0.061, 0.026),  # 1.67%, 5.08%, 0.9847
 }
 # AR and FE against NAIVE on the reflected light, both final-gathered, per painted state.
 UPDATE_BOUNDS = {
-    "cornell_painted": {"AR": 0.014, "FE": 0.028},  # 1.10%, 2.49%
+    "cornell_painted": {"AR": 0.014, "FE": 0.024},  # 1.10%, 2.09%
     "office": {"AR": 0.012, "FE": 0.014},  # 0.83%, 1.09%
-    "window_room": {"AR": 0.006, "FE": 0.009},  # 0.30%, 0.58%
+    "window_room": {"AR": 0.006, "FE": 0.011},  # 0.30%, 0.76%
 }
 # The references' noise (rel. L2 of the mean of the two bakes, outside the band).
 NOISE_BOUND = 0.02

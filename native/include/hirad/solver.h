@@ -290,7 +290,7 @@ class Solver {
     // kOn: FE
     // updates too, with AR's fine reach for their emission's correction
     // (5 to 15 times FE's update time, the validation states 1.3-1.9% from
-    // Cycles instead of 1.6-3.0%); kOff: none, FE at its coarse reach.
+    // Cycles instead of 1.7-2.7%); kOff: none, FE at its coarse reach.
     enum class BounceCorrection { kAuto, kOn, kOff };
     void setBounceCorrection(BounceCorrection mode);
 
