@@ -319,13 +319,7 @@ def show(preview_state: LightmapPreview) -> int:
         image = lightmaps.find_lightmap_image(item.name)
         if obj is None or image is None:
             continue
-        material = lightmap_material(item.name, image.name, item.uv_map)
-        if obj.hirad.preview_active:
-            for slot in obj.material_slots:
-                slot.link = "OBJECT"
-                slot.material = material
-        else:
-            preview.apply_preview(obj, material)
+        preview.show_material(obj, lightmap_material(item.name, image.name, item.uv_map))
         count += 1
     return count
 

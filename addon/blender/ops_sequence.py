@@ -447,16 +447,6 @@ def sequence_image(name: str, first_file: str, stored_path: str):
     return image
 
 
-def show_material(obj, material):
-    """Puts `material` on all of obj's slots, recording the user's first (preview.py's way);
-    an object in a preview already keeps its first record."""
-    if obj.hirad.preview_active:
-        for slot in obj.material_slots:
-            slot.link = "OBJECT"
-            slot.material = material
-    else:
-        preview.apply_preview(obj, material)
-
 
 def setup_lightmap_playback(context, writer: LightmapWriter, out_dir: str, unsaved: bool,
                             first: int, last: int) -> int:
@@ -474,7 +464,7 @@ def setup_lightmap_playback(context, writer: LightmapWriter, out_dir: str, unsav
             continue
         stored = first_file if unsaved else _relative(first_file)
         image = sequence_image(name, first_file, stored)
-        show_material(obj, sequence_material(name, image, uv_name, first, last))
+        preview.show_material(obj, sequence_material(name, image, uv_name, first, last))
         count += 1
     context.scene.hirad.preview_active = count > 0 or context.scene.hirad.preview_active
     return count

@@ -87,6 +87,17 @@ def apply_preview(obj, material) -> None:
     props.preview_active = True
 
 
+def show_material(obj, material) -> None:
+    """Shows `material` on all of obj's slots: recording the user's first (apply_preview), or,
+    for an object already in a preview, keeping the record it has."""
+    if obj.hirad.preview_active:
+        for slot in obj.material_slots:
+            slot.link = "OBJECT"
+            slot.material = material
+    else:
+        apply_preview(obj, material)
+
+
 def restore_materials(obj) -> None:
     """Puts obj's recorded slot links and object-level materials back."""
     props = obj.hirad

@@ -248,18 +248,6 @@ def solver_settings(props) -> core_settings.SolverSettings:
     return core_settings.resolve_settings(core_settings.Quality(props.quality), custom)
 
 
-def lightmap_settings(props) -> core_settings.LightmapSettings:
-    """`scene.hirad` -> the scene-wide LightmapSettings."""
-    return core_settings.LightmapSettings(
-        resolution=int(props.lightmap_resolution),
-        margin=int(props.lightmap_margin),
-        uv_map=str(props.lightmap_uv_map),
-        output_dir=str(props.lightmap_output_dir),
-        save_png=bool(props.lightmap_save_png),
-        exposure=float(props.lightmap_exposure),
-    )
-
-
 CLASSES = (HiRadPreviewSlot, HiRadObjectProperties, HiRadSceneProperties)
 
 

@@ -1722,10 +1722,14 @@ void correctTransport(SolverState& st, tbb::task_arena& arena, const TransportUp
                         return kv.first == p.link->source;
                     });
                     if (hit == known.end()) {
-                        std::vector<PartialLink> one{p};
-                        partialVisibility(st, leaf, li, one, patchSampling, kPatchLinkRays, rays,
-                                          true);
-                        known.emplace_back(p.link->source, float(one[0].visibility));
+                        // Whatever the link's light now: what is kept serves later updates.
+                        SplitMix64 at =
+                            linkRng(st.settings.seed, 0xE7037ED1A0B428DBull, li, p.link->source);
+                        const double v = leafSourceVisibility(
+                            st, leaf, p.link->source, patchSampling.element, patchSampling.roots,
+                            kPatchLinkRays, at, rays, true);
+                        known.emplace_back(p.link->source,
+                                           float(v >= 0 ? v : double(p.link->visibility)));
                         hit = known.end() - 1;
                     }
                     exact += double(hit->second) * p.light;

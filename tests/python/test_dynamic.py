@@ -568,11 +568,28 @@ def test_correction_by_parts_equals_whole(fold):
     print("by parts vs whole: largest element difference", worst)
 
 
-def _reflected_power(s, scene):
-    """The leaves' reflected power, sum of (B - E) * area, per channel."""
+def _reflected_power(s):
+    """The leaves' reflected power, sum of (B - E) * area, over the channels."""
     el = s.elements()
     leaf = el["leaf"]
-    return ((el["radiosity"] - el["emission"]) * el["area"][:, None])[leaf].sum(axis=0)
+    return float(((el["radiosity"] - el["emission"]) * el["area"][:, None])[leaf].sum())
+
+
+def _added_reflected_power(method, modes):
+    """{mode: the reflected power the back-wall quad adds by `method` with
+    set_bounce_correction(mode), over what naive's fresh solve with the quad adds}."""
+    scene, face = cornell()
+    base = _reflected_power(solved(scene))
+    naive = _hirad.Solver(scene, **SETTINGS)
+    naive.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="naive")
+    want = _reflected_power(naive) - base
+    ratios = {}
+    for mode in modes:
+        s = solved(scene)
+        s.set_bounce_correction(mode)
+        s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method=method)
+        ratios[mode] = (_reflected_power(s) - base) / want
+    return ratios
 
 
 def test_bounce_correction_keeps_the_new_lights_reflected_power():
@@ -583,17 +600,7 @@ def test_bounce_correction_keeps_the_new_lights_reflected_power():
     # change of reflected radiosity at leaf resolution instead. Measured at these settings
     # (bf_epsilon 3e-3): 0.977 of naive's, 0.944 without it (at the default settings 0.995
     # against 0.981).
-    scene, face = cornell()
-    base = _reflected_power(solved(scene), scene).sum()
-    naive = _hirad.Solver(scene, **SETTINGS)
-    naive.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="naive")
-    want = _reflected_power(naive, scene).sum() - base
-    ratios = {}
-    for on in (True, False):
-        s = solved(scene)
-        s.set_bounce_correction(on)
-        s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="ar")
-        ratios[on] = (_reflected_power(s, scene).sum() - base) / want
+    ratios = _added_reflected_power("ar", (True, False))
     print("AR added reflected power / naive's: corrected", ratios[True], "not", ratios[False])
     assert abs(ratios[True] - 1) < 0.03
     assert abs(ratios[True] - 1) < 0.7 * abs(ratios[False] - 1)
@@ -602,21 +609,12 @@ def test_bounce_correction_keeps_the_new_lights_reflected_power():
 def test_fe_with_the_bounce_correction_keeps_the_new_lights_reflected_power():
     # As above, by FE: 'auto' (the default) leaves FE without the pass, True gives it the pass
     # and AR's reach for its emission's correction. Measured at these settings: FE's added
-    # reflected power 0.973 of naive's with True, 0.918 with 'auto' (and False: the same).
-    scene, face = cornell()
-    base = _reflected_power(solved(scene), scene).sum()
-    naive = _hirad.Solver(scene, **SETTINGS)
-    naive.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="naive")
-    want = _reflected_power(naive, scene).sum() - base
-    ratios = {}
-    for mode in (True, "auto", False):
-        s = solved(scene)
-        s.set_bounce_correction(mode)
-        s.add_light(face["back_wall"], BACK_QUAD, LIGHT, method="fe")
-        ratios[mode] = (_reflected_power(s, scene).sum() - base) / want
+    # reflected power 0.973 of naive's with True, 0.940 with 'auto' (and False: the same).
+    ratios = _added_reflected_power("fe", (True, "auto", False))
     print("FE added reflected power / naive's:", ratios)
     assert ratios["auto"] == ratios[False]
     assert abs(ratios[True] - 1) < 0.04
     assert abs(ratios[True] - 1) < 0.5 * abs(ratios["auto"] - 1)
+    s = solved(cornell()[0])
     with pytest.raises(ValueError, match="mode must be True, False or 'auto'"):
         s.set_bounce_correction("on")
