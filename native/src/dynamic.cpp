@@ -282,9 +282,10 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
     // The leaf-resolution transport correction for the new emission, then
     // the sweeps.
     // FE asked for the bounced light's correction takes AR's reach for the
-    // emission too: FE's coarse one is biased high where a light is near its
-    // receivers (window_room, the sun's patches: the pass on it gained 1.4% of
-    // the reflected power; at the fine reach 0.1%).
+    // emission too (chosen when FE's coarse reach took sources by their point
+    // kernel out to half their distance, which with the pass gained 1.4% of
+    // window_room's reflected power; at the coarse reach of now, 0.3, the pass
+    // measured as well as the fine one).
     const bool bouncesOn = s.bounceCorrection == kBouncesOn;
     if ((!coarseCorrection || bouncesOn) && !s.emissionChangedFaces.empty()) {
         for (int f : faces) s.emissionChangedFaces[f] = kChangedFine;
@@ -312,10 +313,9 @@ void incrementalSolve(SolverState& s, tbb::task_arena& arena, const std::vector<
         // in a clustered solve: there every leaf's chain reaches the
         // clusters, and the pass over them all cost the update 20 times its
         // time (bench_scale, room 100k: FE 0.49 -> 9.3 s). Not FE by
-        // default: at FE's coarse reach for the emission's correction it
-        // gained light where a light update's bounced light is all the scene
-        // has (window_room's sun and sky: 1.4% of the reflected power), and
-        // with AR's reach it costs FE's update 5 to 15 times its time.
+        // default: it costs about what AR's pass does (about 20 ms on the
+        // Cornell box, several times FE's update) for FE 2.69 / 1.75 / 1.67% ->
+        // 1.83 / 1.31 / 1.49% from Cycles on the validation states.
         if (correctBounces && !s.baseReflected.empty() && s.clusters.empty()) {
             correctTransportForReflection(s, arena);
             s.stats.lastChange = converge();
